@@ -1,0 +1,47 @@
+cmake_minimum_required(VERSION 3.20)
+project(auxft LANGUAGES CXX)
+
+# AuXFT in C++: a tensor/autograd engine, the YOLOv8 family, the AuXFT Translator,
+# and the personalization tools. One static library per top-level folder.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
+
+option(AUXFT_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
+option(AUXFT_WERROR "Treat warnings as errors" OFF)
+option(AUXFT_SANITIZE "Build with ASan and UBSan" OFF)
+option(AUXFT_BUILD_TESTS "Build the tests" ON)
+
+add_compile_options(-Wall -Wextra)
+if(AUXFT_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(AUXFT_NATIVE)
+  add_compile_options(-march=native)
+endif()
+if(AUXFT_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(OpenMP REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Threads REQUIRED)
+
+add_subdirectory(core)
+add_subdirectory(apps)
+add_subdirectory(bench)
+
+if(AUXFT_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  find_package(Ceres REQUIRED)
+  add_subdirectory(tests)
+endif()

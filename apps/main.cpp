@@ -1,0 +1,37 @@
+// auxft: train, detect, personalize and evaluate YOLOv8 + AuXFT models.
+#include <algorithm>
+#include <cstdio>
+#include <exception>
+
+#include "apps/command.h"
+
+namespace auxft::apps {
+
+std::vector<RegisteredCommand>& command_registry() {
+  static std::vector<RegisteredCommand> registry;
+  return registry;
+}
+
+CommandRegistrar::CommandRegistrar(const char* name, CommandSetup setup) {
+  command_registry().push_back({name, std::move(setup)});
+}
+
+}  // namespace auxft::apps
+
+int main(int argc, char** argv) {
+  CLI::App app{"auxft: personalizable YOLOv8 detectors with auxiliary feature translation (AuXFT)"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "auxft 0.1.0");
+  auto& reg = auxft::apps::command_registry();
+  std::sort(reg.begin(), reg.end(), [](auto& a, auto& b) { return a.name < b.name; });
+  for (auto& cmd : reg) cmd.setup(app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "auxft: error: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,9 @@
+# auxft_core: tensors, the autograd tape and the primitive ops. Eigen only.
+file(GLOB AUXFT_CORE_SOURCES CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/autograd/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/ops/*.cpp)
+add_library(auxft_core STATIC ${AUXFT_CORE_SOURCES})
+target_include_directories(auxft_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(auxft_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX Threads::Threads)

@@ -1,0 +1,36 @@
+// Thread-level parallelism for the elementwise, normalisation and pooling
+// kernels: OpenMP, and only when the work is big enough to pay for waking
+// the threads. Never nests (BLAS/Eigen GEMM threads must not run inside an
+// OpenMP region, and a region inside a region would oversubscribe the cores).
+#pragma once
+
+#include <omp.h>
+
+#include <cstdint>
+
+namespace auxft {
+
+inline int num_threads() { return omp_get_max_threads(); }
+void set_num_threads(int n);  // also bounds Eigen's GEMM threads
+
+// Calls f(begin, end) over [0, n) split in contiguous blocks, one per thread.
+// Runs inline when n * cost_per_item is below ~64k element-ops, or when
+// already inside a parallel region. Deterministic: block boundaries depend
+// only on n and the thread count, never on timing.
+template <typename F>
+void parallel_for(int64_t n, int64_t cost_per_item, F&& f) {
+  if (n <= 0) return;
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  if (threads <= 1 || n * cost_per_item < (1 << 16) || n == 1) {
+    f(int64_t{0}, n);
+    return;
+  }
+#pragma omp parallel num_threads(threads)
+  {
+    const int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int64_t begin = n * t / nt, end = n * (t + 1) / nt;
+    if (begin < end) f(begin, end);
+  }
+}
+
+}  // namespace auxft

@@ -1,0 +1,103 @@
+#include "core/npy.h"
+
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <regex>
+#include <stdexcept>
+
+namespace auxft {
+namespace {
+
+[[noreturn]] void npy_error(const std::string& path, const std::string& msg) {
+  throw std::runtime_error("npy: " + path + ": " + msg);
+}
+
+const char* descr_of(DType dt) {
+  switch (dt) {
+    case DType::f32: return "<f4";
+    case DType::f64: return "<f8";
+    case DType::i64: return "<i8";
+  }
+  return "";
+}
+
+}  // namespace
+
+void save_npy(const std::string& path, const Tensor& t) {
+  Tensor c = t.contiguous_copy();
+  std::string shape = "(";
+  for (size_t i = 0; i < c.shape().size(); ++i) {
+    shape += std::to_string(c.shape()[i]);
+    if (c.shape().size() == 1 || i + 1 < c.shape().size()) shape += ",";
+    if (i + 1 < c.shape().size()) shape += " ";
+  }
+  shape += ")";
+  std::string header = std::string("{'descr': '") + descr_of(c.dtype()) +
+                       "', 'fortran_order': False, 'shape': " + shape + ", }";
+  // magic(6) + version(2) + len(2) + header + '\n' padded to a multiple of 64.
+  size_t total = 10 + header.size() + 1;
+  header.append((64 - total % 64) % 64, ' ');
+  header += '\n';
+  const std::string tmp = path + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary);
+    if (!f) npy_error(path, "cannot open for writing");
+    const char magic[] = "\x93NUMPY\x01\x00";
+    f.write(magic, 8);
+    uint16_t len = static_cast<uint16_t>(header.size());
+    f.write(reinterpret_cast<const char*>(&len), 2);
+    f.write(header.data(), static_cast<std::streamsize>(header.size()));
+    f.write(static_cast<const char*>(c.raw_data()),
+            static_cast<std::streamsize>(c.numel() * dtype_size(c.dtype())));
+    if (!f) npy_error(path, "write failed");
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) npy_error(path, "rename from .tmp failed");
+}
+
+Tensor load_npy(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) npy_error(path, "cannot open");
+  char magic[8];
+  if (!f.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0) npy_error(path, "not a .npy file");
+  uint32_t hlen = 0;
+  if (magic[6] == 1) {
+    uint16_t l16;
+    if (!f.read(reinterpret_cast<char*>(&l16), 2)) npy_error(path, "truncated header");
+    hlen = l16;
+  } else if (magic[6] == 2 || magic[6] == 3) {
+    if (!f.read(reinterpret_cast<char*>(&hlen), 4)) npy_error(path, "truncated header");
+  } else {
+    npy_error(path, "unsupported format version " + std::to_string(int(magic[6])));
+  }
+  if (hlen > (1u << 20)) npy_error(path, "header too large");
+  std::string header(hlen, '\0');
+  if (!f.read(header.data(), hlen)) npy_error(path, "truncated header");
+  std::smatch m;
+  if (!std::regex_search(header, m, std::regex("'descr':\\s*'([^']*)'")))
+    npy_error(path, "header has no descr");
+  std::string descr = m[1];
+  DType dt;
+  if (descr == "<f4") dt = DType::f32;
+  else if (descr == "<f8") dt = DType::f64;
+  else if (descr == "<i8") dt = DType::i64;
+  else npy_error(path, "unsupported dtype '" + descr + "' (want <f4, <f8 or <i8)");
+  if (!std::regex_search(header, m, std::regex("'fortran_order':\\s*(True|False)")))
+    npy_error(path, "header has no fortran_order");
+  if (m[1] == "True") npy_error(path, "Fortran order is not supported");
+  if (!std::regex_search(header, m, std::regex("'shape':\\s*\\(([^)]*)\\)")))
+    npy_error(path, "header has no shape");
+  Shape shape;
+  std::string dims = m[1];
+  std::regex num("\\d+");
+  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num); it != std::sregex_iterator(); ++it)
+    shape.push_back(std::stoll(it->str()));
+  Tensor t = Tensor::empty(shape, dt);
+  const auto bytes = static_cast<std::streamsize>(t.numel() * dtype_size(dt));
+  if (!f.read(static_cast<char*>(t.raw_data()), bytes))
+    npy_error(path, "truncated data: expected " + std::to_string(bytes) + " bytes for shape " +
+                        shape_str(shape));
+  return t;
+}
+
+}  // namespace auxft

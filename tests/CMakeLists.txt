@@ -1,0 +1,26 @@
+# Tests: GoogleTest executables registered with ctest (one ctest entry per TEST).
+include(GoogleTest)
+
+# The gradient-check harness (Ceres numeric differentiation).
+add_library(auxft_gradcheck STATIC gradcheck/gradcheck.cpp)
+target_link_libraries(auxft_gradcheck PUBLIC auxft_core Ceres::ceres GTest::gtest)
+target_include_directories(auxft_gradcheck PUBLIC ${PROJECT_SOURCE_DIR})
+
+# Gradient checks of every differentiable op (label: gradcheck).
+file(GLOB GRADCHECK_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ops/*_grad_test.cpp)
+add_executable(gradcheck_tests ${GRADCHECK_SOURCES} ops/coverage_test.cpp)
+target_link_libraries(gradcheck_tests PRIVATE auxft_gradcheck GTest::gtest_main)
+gtest_discover_tests(gradcheck_tests PROPERTIES LABELS gradcheck DISCOVERY_TIMEOUT 60)
+
+# Forward-value tests of ops against independent references, and core tests.
+file(GLOB OPS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ops/*_forward_test.cpp
+                                        ${CMAKE_CURRENT_SOURCE_DIR}/core/*_test.cpp)
+add_executable(core_tests ${OPS_SOURCES})
+target_link_libraries(core_tests PRIVATE auxft_gradcheck GTest::gtest_main)
+find_package(OpenCV QUIET COMPONENTS core imgproc)
+if(OpenCV_FOUND)
+  target_link_libraries(core_tests PRIVATE ${OpenCV_LIBS})
+  target_include_directories(core_tests PRIVATE ${OpenCV_INCLUDE_DIRS})
+  target_compile_definitions(core_tests PRIVATE AUXFT_HAVE_OPENCV=1)
+endif()
+gtest_discover_tests(core_tests PROPERTIES LABELS core DISCOVERY_TIMEOUT 60)
