@@ -31,11 +31,22 @@ if(AUXFT_SANITIZE)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 
 add_subdirectory(core)
+# One static library per folder, each depending only on the ones before it.
+foreach(lib nn data train export personalize)
+  if(EXISTS ${PROJECT_SOURCE_DIR}/${lib}/CMakeLists.txt)
+    add_subdirectory(${lib})
+  endif()
+endforeach()
 add_subdirectory(apps)
 add_subdirectory(bench)
 

@@ -2,6 +2,9 @@
 include(GoogleTest)
 
 # The gradient-check harness (Ceres numeric differentiation).
+# The source tree, for tests that read fixtures or run Python reference scripts.
+add_compile_definitions(AUXFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 add_library(auxft_gradcheck STATIC gradcheck/gradcheck.cpp)
 target_link_libraries(auxft_gradcheck PUBLIC auxft_core Ceres::ceres GTest::gtest)
 target_include_directories(auxft_gradcheck PUBLIC ${PROJECT_SOURCE_DIR})
@@ -24,3 +27,10 @@ if(OpenCV_FOUND)
   target_compile_definitions(core_tests PRIVATE AUXFT_HAVE_OPENCV=1)
 endif()
 gtest_discover_tests(core_tests PROPERTIES LABELS core DISCOVERY_TIMEOUT 60)
+
+# Tests of the other libraries live in tests/<lib>/ with their own CMakeLists.
+foreach(dir nn data train export personalize)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
+    add_subdirectory(${dir})
+  endif()
+endforeach()
