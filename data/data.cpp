@@ -1,0 +1,1 @@
+namespace auxft {}  // placeholder so the library is never empty
