@@ -4,6 +4,13 @@ include(GoogleTest)
 # The gradient-check harness (Ceres numeric differentiation).
 # The source tree, for tests that read fixtures or run Python reference scripts.
 add_compile_definitions(AUXFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# Debian's python3 (with python3-torch / python3-numpy), never a pyenv or venv
+# one that may come first on PATH: the reference scripts need Debian's packages.
+find_program(AUXFT_PYTHON_EXE python3 PATHS /usr/bin NO_DEFAULT_PATH)
+if(NOT AUXFT_PYTHON_EXE)
+  find_program(AUXFT_PYTHON_EXE python3)
+endif()
+add_compile_definitions(AUXFT_PYTHON="${AUXFT_PYTHON_EXE}")
 
 add_library(auxft_gradcheck STATIC gradcheck/gradcheck.cpp)
 target_link_libraries(auxft_gradcheck PUBLIC auxft_core Ceres::ceres GTest::gtest)

@@ -28,6 +28,9 @@ Tensor sub(const Tensor& a, const Tensor& b);
 Tensor mul(const Tensor& a, const Tensor& b);
 Tensor div(const Tensor& a, const Tensor& b);
 Shape broadcast_shapes(const char* op, const Shape& a, const Shape& b);
+// Elementwise min / max of two tensors (broadcasting); ties go to a. minmax.cpp
+Tensor minimum(const Tensor& a, const Tensor& b);
+Tensor maximum(const Tensor& a, const Tensor& b);
 
 // ---- elementwise, unary ------------------------------------------ unary.cpp
 Tensor neg(const Tensor& x);
@@ -42,6 +45,7 @@ Tensor abs(const Tensor& x);   // d|x|/dx = sign(x), 0 at 0 (as torch)
 Tensor clamp(const Tensor& x, double lo = -std::numeric_limits<double>::infinity(),
              double hi = std::numeric_limits<double>::infinity());
 Tensor tanh(const Tensor& x);
+Tensor atan(const Tensor& x);  // atan.cpp
 
 // ---- activations ---------------------------------------------- activation.cpp
 Tensor sigmoid(const Tensor& x);

@@ -1,0 +1,177 @@
+// bench_core: the GEMM backend and conv2d on YOLOv8n / AuXFT shapes.
+//
+// Prints, at 1 and 2 threads:
+//   - sgemm GFLOP/s of core/kernels/gemm.h on 1024^3 and on the GEMM shapes
+//     the conv layers below reduce to (M = OC, N = OH*OW, K = C*KH*KW);
+//   - conv2d forward and backward (dx + dW; dW only for the RGB stem, whose
+//     input needs no gradient) GFLOP/s per layer at batch 1 and 4, and as a
+//     % of the 1024^3 sgemm rate at the same thread count;
+//   - an aggregate line: total FLOPs / total time over the layers.
+// Each number is the median of several timed runs after a warm-up run.
+// Usage: bench_core [--quick]   (--quick: fewer runs, for smoke tests)
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/autograd/grad_mode.h"
+#include "core/autograd/tape.h"
+#include "core/kernels/gemm.h"
+#include "core/kernels/parallel.h"
+#include "core/ops/ops.h"
+#include "core/random.h"
+
+namespace {
+
+using namespace auxft;
+
+int g_runs = 7;
+
+double now_s() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Median seconds of g_runs calls of f after one warm-up call.
+double median_time(const std::function<void()>& f, const std::function<void()>& before = {}) {
+  if (before) before();
+  f();
+  std::vector<double> t;
+  for (int i = 0; i < g_runs; ++i) {
+    if (before) before();
+    const double t0 = now_s();
+    f();
+    t.push_back(now_s() - t0);
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
+double sgemm_gflops(int64_t M, int64_t N, int64_t K) {
+  Generator gen(1);
+  Tensor a = Tensor::randn({M, K}, gen), b = Tensor::randn({K, N}, gen), c = Tensor::empty({M, N});
+  const float *pa = a.data<float>(), *pb = b.data<float>();
+  float* pc = c.data<float>();
+  const double t = median_time([&] { gemm<float>(false, false, M, N, K, 1.f, pa, K, pb, N, 0.f, pc, N); });
+  return 2.0 * M * N * K / t / 1e9;
+}
+
+struct ConvCase {
+  const char* name;
+  int64_t C, OC, K, S, HW;  // in channels, out channels, kernel, stride, input size
+  bool input_grad;          // false for the RGB stem
+};
+
+// YOLOv8n at 672x672 (spec/yolov8.md; @ = input resolution) and the AuXFT
+// Translator's P3 conv.
+const ConvCase kCases[] = {
+    {"model.0 stem 3->16 k3s2 @672", 3, 16, 3, 2, 672, false},
+    {"model.1 16->32 k3s2 @336", 16, 32, 3, 2, 336, true},
+    {"model.2.m 16->16 k3 @168", 16, 16, 3, 1, 168, true},
+    {"32->32 k3 @168", 32, 32, 3, 1, 168, true},
+    {"model.3 32->64 k3s2 @168", 32, 64, 3, 2, 168, true},
+    {"model.22.cv2.0 64->64 k3 @84", 64, 64, 3, 1, 84, true},
+    {"128->128 k3 @42", 128, 128, 3, 1, 42, true},
+    {"256->256 k3 @21", 256, 256, 3, 1, 21, true},
+    {"model.2.cv1 1x1 32->32 @168", 32, 32, 1, 1, 168, true},
+    {"model.4.cv1 1x1 64->64 @84", 64, 64, 1, 1, 84, true},
+    {"model.4.cv2 1x1 128->64 @84", 128, 64, 1, 1, 84, true},
+    {"model.8.cv2 1x1 384->256 @21", 384, 256, 1, 1, 21, true},
+    {"model.9.cv2 1x1 512->256 @21", 512, 256, 1, 1, 21, true},
+    {"translator 64->384 k3 @84", 64, 384, 3, 1, 84, true},
+};
+
+struct ConvTiming {
+  double fwd_flops, fwd_s, bwd_flops, bwd_s;
+};
+
+ConvTiming time_conv(const ConvCase& c, int64_t N) {
+  Generator gen(7);
+  const int64_t P = c.K / 2, OH = (c.HW + 2 * P - c.K) / c.S + 1;
+  Tensor x = Tensor::randn({N, c.C, c.HW, c.HW}, gen);
+  Tensor w = mul_scalar(Tensor::randn({c.OC, c.C, c.K, c.K}, gen), 0.1);
+  Tensor dout = Tensor::randn({N, c.OC, OH, OH}, gen);
+  Conv2dParams p;
+  p.stride = {c.S, c.S};
+  p.padding = {P, P};
+  const double fwd_flops = 2.0 * N * c.OC * c.C * c.K * c.K * OH * OH;
+  ConvTiming r{};
+  r.fwd_flops = fwd_flops;
+  {
+    NoGradGuard ng;
+    r.fwd_s = median_time([&] { Tensor y = conv2d(x, w, Tensor(), p); });
+  }
+  // Backward: record a fresh forward before each timed backward.
+  x.requires_grad_(c.input_grad);
+  w.requires_grad_(true);
+  Tensor y;
+  r.bwd_s = median_time([&] { y.backward(dout); },
+                        [&] {
+                          x.zero_grad();
+                          w.zero_grad();
+                          y = conv2d(x, w, Tensor(), p);
+                        });
+  r.bwd_flops = fwd_flops * (c.input_grad ? 2.0 : 1.0);
+  return r;
+}
+
+const char* pct(double part, double whole, char* buf) {
+  std::snprintf(buf, 16, "%.0f%%", 100.0 * part / whole);
+  return buf;
+}
+
+void run_threads(int threads) {
+  set_num_threads(threads);
+  std::printf("\n## %d thread%s\n\n", threads, threads > 1 ? "s" : "");
+  // ---- GEMM --------------------------------------------------------------
+  const double ref = sgemm_gflops(1024, 1024, 1024);
+  std::printf("| sgemm M x N x K | GFLOP/s |\n|---|---:|\n| 1024 x 1024 x 1024 | %.1f |\n", ref);
+  const int64_t gemm_shapes[][3] = {{32, 28224, 144}, {64, 7056, 576}, {128, 1764, 1152},
+                                    {256, 441, 2304}, {64, 7056, 128},  {384, 7056, 576}};
+  for (auto& s : gemm_shapes)
+    std::printf("| %lld x %lld x %lld | %.1f |\n", static_cast<long long>(s[0]), static_cast<long long>(s[1]),
+                static_cast<long long>(s[2]), sgemm_gflops(s[0], s[1], s[2]));
+  // ---- conv2d --------------------------------------------------------------
+  std::printf(
+      "\n| conv2d (%d thr) | batch | fwd ms/img | fwd GFLOP/s | fwd %% sgemm | bwd ms/img | bwd GFLOP/s | bwd %% sgemm |\n"
+      "|---|---:|---:|---:|---:|---:|---:|---:|\n",
+      threads);
+  char b1[16], b2[16];
+  for (int64_t N : {1, 4}) {
+    double ff = 0, ft = 0, bf = 0, bt = 0, ffb = 0, ftb = 0;  // totals (and without the stem)
+    for (const ConvCase& c : kCases) {
+      const ConvTiming t = time_conv(c, N);
+      const double fg = t.fwd_flops / t.fwd_s / 1e9, bg = t.bwd_flops / t.bwd_s / 1e9;
+      std::printf("| %s | %lld | %.2f | %.1f | %s | %.2f | %.1f | %s |\n", c.name, static_cast<long long>(N),
+                  1e3 * t.fwd_s / N, fg, pct(fg, ref, b1), 1e3 * t.bwd_s / N, bg, pct(bg, ref, b2));
+      ff += t.fwd_flops;
+      ft += t.fwd_s;
+      bf += t.bwd_flops;
+      bt += t.bwd_s;
+      if (c.input_grad) {
+        ffb += t.fwd_flops;
+        ftb += t.fwd_s;
+      }
+    }
+    std::printf("| **aggregate, all layers** | %lld | %.2f | **%.1f** | **%s** | %.2f | **%.1f** | **%s** |\n",
+                static_cast<long long>(N), 1e3 * ft / N, ff / ft / 1e9, pct(ff / ft / 1e9, ref, b1),
+                1e3 * bt / N, bf / bt / 1e9, pct(bf / bt / 1e9, ref, b2));
+    std::printf("| aggregate fwd without the stem | %lld | %.2f | %.1f | %s | | | |\n", static_cast<long long>(N),
+                1e3 * ftb / N, ffb / ftb / 1e9, pct(ffb / ftb / 1e9, ref, b1));
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc > 1 && std::strcmp(argv[1], "--quick") == 0) g_runs = 2;
+  std::printf("# bench_core\n\nGEMM backend: %s. float32, median of %d timed runs after a warm-up.\n",
+              gemm_backend_name(), g_runs);
+  std::printf("conv FLOPs = 2*N*OC*C*KH*KW*OH*OW (fwd); bwd = dx + dW = 2x fwd (stem: dW only, 1x).\n");
+  const double t0 = now_s();
+  for (int threads : {2, 1}) run_threads(threads);
+  std::printf("\n(total bench time %.1f s)\n", now_s() - t0);
+  return 0;
+}

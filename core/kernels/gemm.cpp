@@ -1,0 +1,140 @@
+// GEMM backend: Eigen::Map views + our own thread split (see gemm.h).
+#include "core/kernels/gemm.h"
+
+#include <omp.h>
+
+#include <algorithm>
+
+// GCC 12's AVX-512 intrinsics headers trip -Wmaybe-uninitialized inside
+// Eigen's packet code (a false positive in the headers, not here); keep it
+// from failing -Werror builds.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#include <Eigen/Core>
+
+namespace auxft {
+
+namespace {
+
+template <typename T>
+using RowMat = Eigen::Matrix<T, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+template <typename T>
+using ConstMap = Eigen::Map<const RowMat<T>, Eigen::Unaligned, Eigen::OuterStride<>>;
+template <typename T>
+using MutMap = Eigen::Map<RowMat<T>, Eigen::Unaligned, Eigen::OuterStride<>>;
+
+// C = alpha * a * b + beta * C for Eigen expressions a (M x K), b (K x N).
+template <typename T, typename EA, typename EB>
+void eigen_product(const EA& a, const EB& b, T alpha, T beta, MutMap<T>& c) {
+  if (beta == T(0)) {
+    c.noalias() = alpha * a * b;  // Eigen zero-fills c first: never reads it
+  } else {
+    if (beta != T(1)) c *= beta;
+    c.noalias() += alpha * a * b;
+  }
+}
+
+// One product on the calling thread. Eigen's parallelizer stays off: either
+// we are inside an OpenMP team of > 1 threads (Eigen checks
+// omp_get_num_threads() > 1), or the caller made sure the product is below
+// Eigen's own threading threshold (M*N*K < 2 * 50000).
+template <typename T>
+void gemm_block(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A, int64_t lda,
+                const T* B, int64_t ldb, T beta, T* C, int64_t ldc) {
+  MutMap<T> c(C, M, N, Eigen::OuterStride<>(ldc));
+  if (K == 0) {
+    if (beta == T(0)) c.setZero();
+    else c *= beta;
+    return;
+  }
+  // A stored M x K (or K x M when transposed), B stored K x N (or N x K).
+  ConstMap<T> a(A, ta ? K : M, ta ? M : K, Eigen::OuterStride<>(lda));
+  ConstMap<T> b(B, tb ? N : K, tb ? K : N, Eigen::OuterStride<>(ldb));
+  if (!ta && !tb) eigen_product(a, b, alpha, beta, c);
+  else if (!ta && tb) eigen_product(a, b.transpose(), alpha, beta, c);
+  else if (ta && !tb) eigen_product(a.transpose(), b, alpha, beta, c);
+  else eigen_product(a.transpose(), b.transpose(), alpha, beta, c);
+}
+
+// Block boundary t of nt over [0, n): multiples of 16 (a full AVX-512 float
+// vector, and a multiple of Eigen's register-block widths) when n allows.
+int64_t split_point(int64_t n, int64_t t, int64_t nt) {
+  if (t >= nt) return n;
+  const int64_t p = n * t / nt;
+  return n >= 32 * nt ? p / 16 * 16 : p;
+}
+
+}  // namespace
+
+template <typename T>
+void gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A, int64_t lda,
+          const T* B, int64_t ldb, T beta, T* C, int64_t ldc) {
+  if (M <= 0 || N <= 0) return;
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  // Below Eigen's threading threshold (and ours): one thread does it all.
+  const double work = static_cast<double>(M) * static_cast<double>(N) * static_cast<double>(K);
+  if (threads <= 1 || work < 100000.0 || std::max(M, N) < 2) {
+    gemm_block(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    return;
+  }
+  // Split the longer side of C, one block per thread. Each block re-packs
+  // the shared operand, which costs O(K * short side) against the block's
+  // O(K * short side * long side / threads) multiply-adds.
+  const bool split_cols = N >= M;
+  const int64_t len = split_cols ? N : M;
+  const int64_t nt = std::min<int64_t>(threads, len);
+#pragma omp parallel num_threads(static_cast<int>(nt))
+  {
+    const int64_t t = omp_get_thread_num(), n_team = omp_get_num_threads();
+    const int64_t lo = split_point(len, t, n_team), hi = split_point(len, t + 1, n_team);
+    if (hi > lo) {
+      if (split_cols) {
+        // Columns [lo, hi) of op(B) and C.
+        const T* b = tb ? B + lo * ldb : B + lo;
+        gemm_block(ta, tb, M, hi - lo, K, alpha, A, lda, b, ldb, beta, C + lo, ldc);
+      } else {
+        // Rows [lo, hi) of op(A) and C.
+        const T* a = ta ? A + lo : A + lo * lda;
+        gemm_block(ta, tb, hi - lo, N, K, alpha, a, lda, B, ldb, beta, C + lo * ldc, ldc);
+      }
+    }
+  }
+}
+
+const char* gemm_backend_name() {
+#define AUXFT_STR2(x) #x
+#define AUXFT_STR(x) AUXFT_STR2(x)
+  return "Eigen " AUXFT_STR(EIGEN_WORLD_VERSION) "." AUXFT_STR(EIGEN_MAJOR_VERSION) "." AUXFT_STR(
+      EIGEN_MINOR_VERSION) " (Map views, own per-thread split of C)";
+#undef AUXFT_STR
+#undef AUXFT_STR2
+}
+
+template <typename T>
+void gemm_naive(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A, int64_t lda,
+                const T* B, int64_t ldb, T beta, T* C, int64_t ldc) {
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = 0; j < N; ++j) {
+      double acc = 0.0;
+      for (int64_t k = 0; k < K; ++k) {
+        const double a = ta ? A[k * lda + i] : A[i * lda + k];
+        const double b = tb ? B[j * ldb + k] : B[k * ldb + j];
+        acc += a * b;
+      }
+      T& c = C[i * ldc + j];
+      c = static_cast<T>(alpha * acc + (beta == T(0) ? 0.0 : static_cast<double>(beta) * c));
+    }
+}
+
+#define AUXFT_GEMM_INSTANTIATE(T)                                                                 \
+  template void gemm<T>(bool, bool, int64_t, int64_t, int64_t, T, const T*, int64_t, const T*,    \
+                        int64_t, T, T*, int64_t);                                                 \
+  template void gemm_naive<T>(bool, bool, int64_t, int64_t, int64_t, T, const T*, int64_t,        \
+                              const T*, int64_t, T, T*, int64_t);
+AUXFT_GEMM_INSTANTIATE(float)
+AUXFT_GEMM_INSTANTIATE(double)
+#undef AUXFT_GEMM_INSTANTIATE
+
+}  // namespace auxft
+
+#pragma GCC diagnostic pop

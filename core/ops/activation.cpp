@@ -1,0 +1,207 @@
+// Activations (y = op(x), g = dout, s = sigmoid(x), Phi/phi = standard normal cdf/pdf):
+//
+//   sigmoid(x)  y = 1 / (1 + e^-x)       x: dx += g * y * (1 - y)             saves: y
+//   silu(x)     y = x * s                x: dx += g * s * (1 + x * (1 - s))   saves: x (s recomputed)
+//   relu(x)     y = max(x, 0)            x: dx += g * [y > 0]  (0 at x = 0)   saves: y
+//   gelu(x)     y = x * Phi(x)           x: dx += g * (Phi(x) + x * phi(x))   saves: x
+//               Phi(x) = erfc(-x / sqrt 2) / 2 (exact form, as torch's default)
+//
+// Shapes: x (any), out (x's shape, contiguous).
+//
+// SiLU runs after every conv of YOLOv8 (~1e8 elements per training step), so
+// these loops are flat, parallel and written to vectorise. sigmoid never
+// overflows: with e = exp(-|x|) in (0, 1], s = 1/(1+e) for x >= 0 and
+// e/(1+e) for x < 0. In float, exp goes through exp_nonpos_f32 below (glibc's
+// expf is scalar, ~5x slower here); double keeps std::exp, since double is the
+// gradcheck and reference path. silu saves only x (its input, usually already
+// alive as the BN output) and recomputes s in backward instead of keeping a
+// second activation-sized buffer; sigmoid and relu save their output, which
+// the next layer keeps anyway.
+#include <bit>
+#include <cmath>
+#include <cstdint>
+
+#include "core/autograd/tape.h"
+#include "core/kernels/parallel.h"
+#include "core/ops/ops.h"
+
+namespace auxft {
+namespace {
+
+// exp(a) for a <= 0 (or NaN), branch-free so that GCC vectorises the loops
+// that call it. Cephes' expf scheme: a = n ln2 + r with |r| <= ln2/2,
+// exp(r) by a degree-7 polynomial, then scaling by 2^n. Max relative error
+// ~1e-7 (about 1 ulp) down to the smallest denormal; 0 below -104, where
+// exp(a) rounds to 0 in float. n is read from the bits of a rounded float
+// (no float->int conversion, which would be undefined for NaN).
+inline float exp_nonpos_f32(float a) {
+  const bool underflow = a < -104.0f;
+  a = underflow ? -104.0f : a;
+  const float kMagic = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer
+  const float t = a * 1.44269504088896341f + kMagic;
+  const float n = t - kMagic;
+  float r = a - n * 0.693359375f;  // ln2 split in a high part exact in float ...
+  r = r - n * -2.12194440e-4f;     // ... and the low remainder (Cody-Waite)
+  float p = 1.9875691500e-4f;
+  p = p * r + 1.3981999507e-3f;
+  p = p * r + 8.3334519073e-3f;
+  p = p * r + 4.1665795894e-2f;
+  p = p * r + 1.6666665459e-1f;
+  p = p * r + 5.0000001201e-1f;
+  p = p * r * r + r + 1.0f;
+  const int32_t ni = std::bit_cast<int32_t>(t) - std::bit_cast<int32_t>(kMagic);  // n in [-151, 0]
+  // 2^n in two factors so that each stays a normal float (n alone can reach -151).
+  const int32_t n1 = ni / 2, n2 = ni - n1;
+  const float s1 = std::bit_cast<float>(static_cast<uint32_t>(n1 + 127) << 23);
+  const float s2 = std::bit_cast<float>(static_cast<uint32_t>(n2 + 127) << 23);
+  const float y = p * s1 * s2;
+  return underflow ? 0.0f : y;
+}
+
+// exp(-|x|), in (0, 1].
+inline float exp_neg_abs(float x) { return exp_nonpos_f32(-std::fabs(x)); }
+inline double exp_neg_abs(double x) { return std::exp(-std::fabs(x)); }
+
+template <typename T>
+inline T stable_sigmoid(T x) {
+  const T e = exp_neg_abs(x);
+  const T r = T(1) / (T(1) + e);
+  return x >= T(0) ? r : e * r;
+}
+
+// ---- raw kernels: contiguous arrays of n elements ----------------------
+
+template <typename T>
+void sigmoid_forward(T* __restrict out, const T* __restrict x, int64_t n) {
+  parallel_for(n, 8, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) out[i] = stable_sigmoid(x[i]);
+  });
+}
+
+template <typename T>
+void sigmoid_backward(T* __restrict dx, const T* __restrict dout, const T* __restrict y, int64_t n) {
+  parallel_for(n, 2, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) dx[i] += dout[i] * y[i] * (T(1) - y[i]);
+  });
+}
+
+template <typename T>
+void silu_forward(T* __restrict out, const T* __restrict x, int64_t n) {
+  parallel_for(n, 8, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) out[i] = x[i] * stable_sigmoid(x[i]);
+  });
+}
+
+template <typename T>
+void silu_backward(T* __restrict dx, const T* __restrict dout, const T* __restrict x, int64_t n) {
+  parallel_for(n, 8, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) {
+      const T s = stable_sigmoid(x[i]);
+      dx[i] += dout[i] * s * (T(1) + x[i] * (T(1) - s));
+    }
+  });
+}
+
+template <typename T>
+void relu_forward(T* __restrict out, const T* __restrict x, int64_t n) {
+  parallel_for(n, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) out[i] = x[i] < T(0) ? T(0) : x[i];  // NaN passes, as torch
+  });
+}
+
+template <typename T>
+void relu_backward(T* __restrict dx, const T* __restrict dout, const T* __restrict y, int64_t n) {
+  parallel_for(n, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) dx[i] += y[i] > T(0) ? dout[i] : T(0);
+  });
+}
+
+// GELU is not on YOLOv8's path (DINOv2's MLP uses it): computed in double for
+// float too, because erfc's argument -x/sqrt2 rounded to float would cost
+// ~2x^2 ulp of relative error in the far negative tail.
+constexpr double kInvSqrt2 = 0.70710678118654752440;
+constexpr double kInvSqrt2Pi = 0.39894228040143267794;
+
+template <typename T>
+void gelu_forward(T* __restrict out, const T* __restrict x, int64_t n) {
+  parallel_for(n, 30, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) {
+      const double v = x[i];
+      // erfc(-x/sqrt2)/2 rather than (1 + erf(x/sqrt2))/2: no cancellation for x << 0.
+      out[i] = static_cast<T>(v * 0.5 * std::erfc(-v * kInvSqrt2));
+    }
+  });
+}
+
+template <typename T>
+void gelu_backward(T* __restrict dx, const T* __restrict dout, const T* __restrict x, int64_t n) {
+  parallel_for(n, 40, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi; ++i) {
+      const double v = x[i];
+      const double cdf = 0.5 * std::erfc(-v * kInvSqrt2);
+      const double pdf = kInvSqrt2Pi * std::exp(-0.5 * v * v);
+      dx[i] += static_cast<T>(static_cast<double>(dout[i]) * (cdf + v * pdf));
+    }
+  });
+}
+
+// ---- autograd glue -----------------------------------------------------------
+
+enum class ActKind { sigmoid, silu, relu, gelu };
+
+struct ActivationNode : Node {
+  ActKind kind = ActKind::sigmoid;
+  Tensor saved;  // x for silu/gelu, detached y for sigmoid/relu
+
+  void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
+    if (!dinp[0].defined()) return;
+    dispatch_float(name(), dout[0].dtype(), [&](auto tag) {
+      using T = decltype(tag);
+      T* dx = dinp[0].data<T>();
+      const T* g = dout[0].data<T>();
+      const T* s = saved.data<T>();
+      const int64_t n = dout[0].numel();
+      switch (kind) {
+        case ActKind::sigmoid: sigmoid_backward<T>(dx, g, s, n); break;
+        case ActKind::silu: silu_backward<T>(dx, g, s, n); break;
+        case ActKind::relu: relu_backward<T>(dx, g, s, n); break;
+        case ActKind::gelu: gelu_backward<T>(dx, g, s, n); break;
+      }
+    });
+  }
+  void release_saved() override { saved = Tensor(); }
+};
+
+Tensor activation(ActKind kind, OpId id, const Tensor& x_in) {
+  const char* op = op_name(id);
+  const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
+  Tensor out = Tensor::empty(x.shape(), x.dtype());
+  dispatch_float(op, x.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    T* y = out.data<T>();
+    const T* px = x.data<T>();
+    const int64_t n = x.numel();
+    switch (kind) {
+      case ActKind::sigmoid: sigmoid_forward<T>(y, px, n); break;
+      case ActKind::silu: silu_forward<T>(y, px, n); break;
+      case ActKind::relu: relu_forward<T>(y, px, n); break;
+      case ActKind::gelu: gelu_forward<T>(y, px, n); break;
+    }
+  });
+  if (needs_grad({&x_in})) {
+    auto node = record_node<ActivationNode>(id, {&x_in}, out);
+    node->kind = kind;
+    const bool keep_output = kind == ActKind::sigmoid || kind == ActKind::relu;
+    node->saved = keep_output ? out.detach() : x.detach();
+  }
+  return out;
+}
+
+}  // namespace
+
+Tensor sigmoid(const Tensor& x) { return activation(ActKind::sigmoid, OpId::Sigmoid, x); }
+Tensor silu(const Tensor& x) { return activation(ActKind::silu, OpId::Silu, x); }
+Tensor relu(const Tensor& x) { return activation(ActKind::relu, OpId::Relu, x); }
+Tensor gelu(const Tensor& x) { return activation(ActKind::gelu, OpId::Gelu, x); }
+
+}  // namespace auxft

@@ -1,0 +1,229 @@
+// Batch normalisation over (N, H, W) per channel, as torch.nn.functional.batch_norm.
+//
+//   training:  mean_c = 1/M sum_{n,h,w} x,   var_c = 1/M sum (x - mean_c)^2   (biased), M = N*H*W
+//              rstd_c = 1 / sqrt(var_c + eps),  xhat = (x - mean_c) * rstd_c
+//              out    = weight_c * xhat + bias_c
+//              running_mean = (1-momentum) running_mean + momentum mean_c            (in place)
+//              running_var  = (1-momentum) running_var  + momentum var_c * M/(M-1)   (unbiased)
+//   eval:      the same with mean_c = running_mean_c, var_c = running_var_c (no update).
+//
+// VJP (derivation in docs/derivations/batch_norm2d.md), sums over (n,h,w) of channel c:
+//   x (training): dx     += weight_c * rstd_c * (dout - sum(dout)/M - xhat * sum(dout*xhat)/M)
+//   x (eval):     dx     += weight_c * rstd_c * dout          (mean/var are constants)
+//   weight:       dweight_c += sum(dout * xhat)
+//   bias:         dbias_c   += sum(dout)
+//   running_mean/var: no gradient (buffers).
+// Saves: x (contiguous alias), per-channel mean and rstd and the weight values,
+// all copied at forward time (later optimizer steps or running-stat updates do
+// not change what backward sees).
+// Shapes: x, out (N,C,H,W); weight, bias, running_mean, running_var (C); any of
+// weight/bias may be undefined (= 1 / 0).
+//
+// Hot path (after every conv in YOLOv8): one parallel_for over channels; each
+// channel accumulates its statistics in double in one pass over its N planes
+// (shifted sums, see channel_stats) and normalises them right after, while the
+// planes are still in cache. Per-channel order is fixed, so results do not
+// depend on the thread count.
+#include <cmath>
+#include <vector>
+
+#include "core/autograd/tape.h"
+#include "core/kernels/parallel.h"
+#include "core/ops/ops.h"
+
+namespace auxft {
+namespace {
+
+constexpr const char* kOp = "batch_norm2d";
+
+// Mean and biased variance of channel c of x (N,C,HW), in double. The sums are
+// taken of (x - K) with K the channel's first element ("shifted data"
+// algorithm): one pass like sum/sum-of-squares, but without its catastrophic
+// cancellation when |mean| >> std (exact for constant channels).
+template <typename T>
+void channel_stats(const T* x, int64_t N, int64_t C, int64_t HW, int64_t c, double& mean, double& var) {
+  const double K = static_cast<double>(x[c * HW]);
+  double s1 = 0.0, s2 = 0.0;
+  for (int64_t n = 0; n < N; ++n) {
+    const T* p = x + (n * C + c) * HW;
+    for (int64_t i = 0; i < HW; ++i) {
+      const double d = static_cast<double>(p[i]) - K;
+      s1 += d;
+      s2 += d * d;
+    }
+  }
+  const double M = static_cast<double>(N * HW);
+  const double dm = s1 / M;
+  mean = K + dm;
+  var = std::max(0.0, s2 / M - dm * dm);
+}
+
+// out[n,c,:] = (x[n,c,:] - mean_c) * scale_c + shift_c, scale_c = w_c * rstd_c, shift_c = b_c.
+template <typename T>
+void normalise_channel(T* out, const T* x, int64_t N, int64_t C, int64_t HW, int64_t c, double mean,
+                       double scale, double shift) {
+  const T m = static_cast<T>(mean), s = static_cast<T>(scale), b = static_cast<T>(shift);
+  for (int64_t n = 0; n < N; ++n) {
+    const T* p = x + (n * C + c) * HW;
+    T* o = out + (n * C + c) * HW;
+    for (int64_t i = 0; i < HW; ++i) o[i] = (p[i] - m) * s + b;
+  }
+}
+
+// x, out (N,C,HW); w, b (C) or null. Training: fills mean, var (biased) and
+// rstd per channel from the batch. Eval: mean and rstd are given.
+template <typename T>
+void batch_norm2d_forward(T* out, double* mean, double* var, double* rstd, const T* x, const T* w,
+                          const T* b, int64_t N, int64_t C, int64_t HW, bool training, double eps) {
+  parallel_for(C, 4 * N * HW, [&](int64_t lo, int64_t hi) {
+    for (int64_t c = lo; c < hi; ++c) {
+      if (training) {
+        channel_stats(x, N, C, HW, c, mean[c], var[c]);
+        rstd[c] = 1.0 / std::sqrt(var[c] + eps);
+      }
+      const double wc = w ? static_cast<double>(w[c]) : 1.0;
+      const double bc = b ? static_cast<double>(b[c]) : 0.0;
+      normalise_channel(out, x, N, C, HW, c, mean[c], wc * rstd[c], bc);
+    }
+  });
+}
+
+// dout, x, dx (N,C,HW); dw, db (C) or null; mean, rstd, w (C) (w null = 1).
+// Per channel: two sums in double, then dx in a second pass. Deterministic.
+template <typename T>
+void batch_norm2d_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const double* mean,
+                           const double* rstd, const double* w, int64_t N, int64_t C, int64_t HW,
+                           bool training) {
+  const double M = static_cast<double>(N * HW);
+  parallel_for(C, 6 * N * HW, [&](int64_t lo, int64_t hi) {
+    for (int64_t c = lo; c < hi; ++c) {
+      double sum_g = 0.0, sum_gxm = 0.0;  // sum(dout), sum(dout * (x - mean))
+      for (int64_t n = 0; n < N; ++n) {
+        const T* g = dout + (n * C + c) * HW;
+        const T* p = x + (n * C + c) * HW;
+        for (int64_t i = 0; i < HW; ++i) {
+          sum_g += static_cast<double>(g[i]);
+          sum_gxm += static_cast<double>(g[i]) * (static_cast<double>(p[i]) - mean[c]);
+        }
+      }
+      if (db) db[c] += static_cast<T>(sum_g);
+      if (dw) dw[c] += static_cast<T>(sum_gxm * rstd[c]);
+      if (!dx) continue;
+      const double k = (w ? w[c] : 1.0) * rstd[c];
+      // training: dx = k * (g - sum_g/M - (x - mean) * rstd^2 * sum_gxm/M); eval: dx = k * g.
+      const double a = training ? sum_g / M : 0.0;
+      const double bcoef = training ? rstd[c] * rstd[c] * sum_gxm / M : 0.0;
+      for (int64_t n = 0; n < N; ++n) {
+        const T* g = dout + (n * C + c) * HW;
+        const T* p = x + (n * C + c) * HW;
+        T* d = dx + (n * C + c) * HW;
+        for (int64_t i = 0; i < HW; ++i)
+          d[i] += static_cast<T>(
+              k * (static_cast<double>(g[i]) - a - (static_cast<double>(p[i]) - mean[c]) * bcoef));
+      }
+    }
+  });
+}
+
+struct BatchNorm2dNode : Node {
+  Tensor x;  // contiguous alias of the input
+  std::vector<double> mean, rstd, weight;  // weight empty when undefined (= 1)
+  bool training = true;
+
+  void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
+    const Shape& s = x.shape();
+    const int64_t N = s[0], C = s[1], HW = s[2] * s[3];
+    const Tensor g = dout[0].is_contiguous() ? dout[0] : dout[0].contiguous_copy();
+    dispatch_float(name(), x.dtype(), [&](auto tag) {
+      using T = decltype(tag);
+      T* dx = dinp[0].defined() ? dinp[0].data<T>() : nullptr;
+      T* dw = dinp[1].defined() ? dinp[1].data<T>() : nullptr;
+      T* db = dinp[2].defined() ? dinp[2].data<T>() : nullptr;
+      batch_norm2d_backward<T>(dx, dw, db, g.data<T>(), x.data<T>(), mean.data(), rstd.data(),
+                               weight.empty() ? nullptr : weight.data(), N, C, HW, training);
+    });
+  }
+  void release_saved() override {
+    x = Tensor();
+    mean = rstd = weight = {};
+  }
+};
+
+// Values of a (C) tensor (any strides) as doubles.
+std::vector<double> channel_values(const Tensor& t) { return t.defined() ? t.to_vector() : std::vector<double>{}; }
+
+void check_channel_tensor(const Tensor& t, const char* what, const Tensor& x) {
+  if (!t.defined()) return;
+  if (t.dim() != 1 || t.shape()[0] != x.shape()[1])
+    shape_error(kOp, std::string(what) + " has shape " + shape_str(t.shape()) + ", expected [" +
+                         std::to_string(x.shape()[1]) + "] for x " + shape_str(x.shape()));
+  if (t.dtype() != x.dtype())
+    shape_error(kOp, std::string(what) + " is " + dtype_name(t.dtype()) + " " + shape_str(t.shape()) +
+                         " but x is " + dtype_name(x.dtype()) + " " + shape_str(x.shape()));
+}
+
+// running = (1 - momentum) * running + momentum * batch, through r's strides.
+template <typename T>
+void update_running(const Tensor& r, const std::vector<double>& batch, double momentum) {
+  T* p = r.data<T>();
+  const int64_t st = r.strides()[0];
+  for (size_t c = 0; c < batch.size(); ++c) {
+    T& v = p[static_cast<int64_t>(c) * st];
+    v = static_cast<T>((1.0 - momentum) * static_cast<double>(v) + momentum * batch[c]);
+  }
+}
+
+}  // namespace
+
+Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias,
+                    const Tensor& running_mean, const Tensor& running_var, bool training,
+                    double momentum, double eps) {
+  if (x_in.dim() != 4) shape_error(kOp, "x must be (N,C,H,W), got " + shape_str(x_in.shape()));
+  check_channel_tensor(weight, "weight", x_in);
+  check_channel_tensor(bias, "bias", x_in);
+  check_channel_tensor(running_mean, "running_mean", x_in);
+  check_channel_tensor(running_var, "running_var", x_in);
+  if (!(eps >= 0.0)) shape_error(kOp, "eps must be >= 0, got " + std::to_string(eps));
+  const Shape& s = x_in.shape();
+  const int64_t N = s[0], C = s[1], HW = s[2] * s[3];
+  if (training && N * HW <= 1)
+    shape_error(kOp, "expected more than 1 value per channel when training, got x " + shape_str(s));
+  if (!training && (!running_mean.defined() || !running_var.defined()))
+    shape_error(kOp, "eval mode needs running_mean and running_var (x " + shape_str(s) + ")");
+
+  const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
+  const Tensor w = weight.defined() && !weight.is_contiguous() ? weight.contiguous_copy() : weight;
+  const Tensor b = bias.defined() && !bias.is_contiguous() ? bias.contiguous_copy() : bias;
+  std::vector<double> mean(C), var(C), rstd(C);
+  if (!training) {
+    mean = channel_values(running_mean);
+    var = channel_values(running_var);
+    for (int64_t c = 0; c < C; ++c) rstd[c] = 1.0 / std::sqrt(var[c] + eps);
+  }
+  Tensor out = Tensor::empty(s, x.dtype());
+  dispatch_float(kOp, x.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    batch_norm2d_forward<T>(out.data<T>(), mean.data(), var.data(), rstd.data(), x.data<T>(),
+                            w.defined() ? w.data<T>() : nullptr, b.defined() ? b.data<T>() : nullptr,
+                            N, C, HW, training, eps);
+    if (training) {
+      const double unbias = static_cast<double>(N * HW) / static_cast<double>(N * HW - 1);
+      std::vector<double> var_unbiased(C);
+      for (int64_t c = 0; c < C; ++c) var_unbiased[c] = var[c] * unbias;
+      if (running_mean.defined()) update_running<T>(running_mean, mean, momentum);
+      if (running_var.defined()) update_running<T>(running_var, var_unbiased, momentum);
+    }
+  });
+
+  if (needs_grad({&x_in, &weight, &bias})) {
+    auto node = record_node<BatchNorm2dNode>(OpId::BatchNorm2d, {&x_in, &weight, &bias}, out);
+    node->x = x.detach();
+    node->mean = std::move(mean);
+    node->rstd = std::move(rstd);
+    node->weight = channel_values(weight);
+    node->training = training;
+  }
+  return out;
+}
+
+}  // namespace auxft

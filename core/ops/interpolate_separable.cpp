@@ -1,0 +1,181 @@
+// The separable resampling kernel shared by interpolate_area / _bilinear /
+// _bicubic (interpolate_separable.h). Per (n, c) plane, with row table
+// (ri, R) and column table (ci, K):
+//
+//   pass 1 (columns):  tmp[h, ow]  = sum_b K[ow, b] * x[h, ci(ow, b)]        tmp (H, OW)
+//   pass 2 (rows):     out[oh, ow] = sum_a R[oh, a] * tmp[ri(oh, a), ow]
+//
+// VJP (the exact adjoint, the same passes transposed, in reverse order):
+//   dtmp[ri(oh, a), ow] += R[oh, a] * dout[oh, ow]
+//   x: dinp[h, ci(ow, b)] += K[ow, b] * dtmp[h, ow]
+//
+// Saves: only the two tables (no tensors). Shapes: x (N,C,H,W) -> out
+// (N,C,OH,OW); the tables have in = H / W and out = OH / OW.
+// Determinism: planes are independent, so parallel_for splits over N*C only
+// and each plane is reduced in a fixed order by one thread.
+#include "core/ops/interpolate_separable.h"
+
+#include <algorithm>
+#include <string>
+
+#include "core/autograd/tape.h"
+#include "core/kernels/parallel.h"
+
+namespace auxft::interp {
+namespace {
+
+// The table with its weights in the kernel's scalar type.
+template <typename T>
+struct Taps {
+  const int64_t* index;
+  const int32_t* count;
+  std::vector<T> weight;
+  int64_t taps;
+
+  explicit Taps(const AxisTable& t)
+      : index(t.index.data()), count(t.count.data()), weight(t.weight.begin(), t.weight.end()),
+        taps(t.taps) {}
+};
+
+// x (P,H,W) -> out (P,OH,OW), P = N*C planes, all contiguous.
+template <typename T>
+void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_t,
+                      const AxisTable& cols_t) {
+  const int64_t H = rows_t.in, OH = rows_t.out, W = cols_t.in, OW = cols_t.out;
+  const Taps<T> rows(rows_t), cols(cols_t);
+  const int64_t cost = H * OW * cols.taps + OH * OW * rows.taps;
+  parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
+    std::vector<T> tmp(static_cast<size_t>(H * OW));
+    for (int64_t p = p0; p < p1; ++p) {
+      const T* xp = x + p * H * W;
+      T* op = out + p * OH * OW;
+      for (int64_t h = 0; h < H; ++h) {
+        const T* xr = xp + h * W;
+        T* tr = tmp.data() + h * OW;
+        for (int64_t ow = 0; ow < OW; ++ow) {
+          const int64_t* ci = cols.index + ow * cols.taps;
+          const T* cw = cols.weight.data() + ow * cols.taps;
+          T acc = cw[0] * xr[ci[0]];
+          for (int32_t b = 1; b < cols.count[ow]; ++b) acc += cw[b] * xr[ci[b]];
+          tr[ow] = acc;
+        }
+      }
+      // Rows: whole-row axpys over tmp, contiguous in ow (vectorises).
+      for (int64_t oh = 0; oh < OH; ++oh) {
+        const int64_t* ri = rows.index + oh * rows.taps;
+        const T* rw = rows.weight.data() + oh * rows.taps;
+        T* orow = op + oh * OW;
+        const T* t0 = tmp.data() + ri[0] * OW;
+        for (int64_t ow = 0; ow < OW; ++ow) orow[ow] = rw[0] * t0[ow];
+        for (int32_t a = 1; a < rows.count[oh]; ++a) {
+          const T* ta = tmp.data() + ri[a] * OW;
+          const T w = rw[a];
+          for (int64_t ow = 0; ow < OW; ++ow) orow[ow] += w * ta[ow];
+        }
+      }
+    }
+  });
+}
+
+// dinp (P,H,W) += adjoint applied to dout (P,OH,OW).
+template <typename T>
+void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& rows_t,
+                       const AxisTable& cols_t) {
+  const int64_t H = rows_t.in, OH = rows_t.out, W = cols_t.in, OW = cols_t.out;
+  const Taps<T> rows(rows_t), cols(cols_t);
+  const int64_t cost = H * OW * cols.taps + OH * OW * rows.taps;
+  parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
+    std::vector<T> dtmp(static_cast<size_t>(H * OW));
+    for (int64_t p = p0; p < p1; ++p) {
+      const T* gp = dout + p * OH * OW;
+      T* dp = dinp + p * H * W;
+      std::fill(dtmp.begin(), dtmp.end(), T(0));
+      // Adjoint of pass 2: scatter each output row into its source rows.
+      for (int64_t oh = 0; oh < OH; ++oh) {
+        const int64_t* ri = rows.index + oh * rows.taps;
+        const T* rw = rows.weight.data() + oh * rows.taps;
+        const T* g = gp + oh * OW;
+        for (int32_t a = 0; a < rows.count[oh]; ++a) {
+          T* d = dtmp.data() + ri[a] * OW;
+          const T w = rw[a];
+          for (int64_t ow = 0; ow < OW; ++ow) d[ow] += w * g[ow];
+        }
+      }
+      // Adjoint of pass 1: scatter each tmp column into its source columns.
+      for (int64_t h = 0; h < H; ++h) {
+        const T* g = dtmp.data() + h * OW;
+        T* d = dp + h * W;
+        for (int64_t ow = 0; ow < OW; ++ow) {
+          const int64_t* ci = cols.index + ow * cols.taps;
+          const T* cw = cols.weight.data() + ow * cols.taps;
+          for (int32_t b = 0; b + 1 < cols.count[ow]; ++b) d[ci[b]] += cw[b] * g[ow];
+        }
+      }
+    }
+  });
+}
+
+struct ResampleNode : Node {
+  AxisTable rows, cols;
+  int64_t planes = 0;
+
+  void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
+    if (!dinp[0].defined()) return;
+    dispatch_float(name(), dout[0].dtype(), [&](auto tag) {
+      using T = decltype(tag);
+      const Tensor g = dout[0].is_contiguous() ? dout[0] : dout[0].contiguous_copy();
+      resample_backward<T>(dinp[0].data<T>(), g.data<T>(), planes, rows, cols);
+    });
+  }
+  void release_saved() override {
+    rows = AxisTable();
+    cols = AxisTable();
+  }
+};
+
+std::string size_str(std::array<int64_t, 2> size) {
+  // Built by appending: "[" + std::string&& trips gcc 12's -Wrestrict false positive.
+  std::string s = "[";
+  s += std::to_string(size[0]);
+  s += ", ";
+  s += std::to_string(size[1]);
+  s += "]";
+  return s;
+}
+
+}  // namespace
+
+void check_interpolate_args(const char* op, const Tensor& x, std::array<int64_t, 2> size) {
+  if (!x.defined()) shape_error(op, "undefined input");
+  if (x.dim() != 4)
+    shape_error(op, "expected x of rank 4 (N,C,H,W), got " + shape_str(x.shape()) +
+                        " (output size " + size_str(size) + ")");
+  if (x.dtype() != DType::f32 && x.dtype() != DType::f64)
+    shape_error(op, std::string("expected a floating input, got ") + dtype_name(x.dtype()) + " " +
+                        shape_str(x.shape()));
+  if (size[0] <= 0 || size[1] <= 0)
+    shape_error(op, "output size must be positive, got " + size_str(size) + " for x " +
+                        shape_str(x.shape()));
+  if (x.size(2) <= 0 || x.size(3) <= 0)
+    shape_error(op, "input spatial size must be positive, got x " + shape_str(x.shape()) +
+                        " (output size " + size_str(size) + ")");
+}
+
+Tensor resample_separable(OpId id, const Tensor& x_in, AxisTable rows, AxisTable cols) {
+  const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
+  const int64_t N = x.size(0), C = x.size(1);
+  Tensor out = Tensor::empty({N, C, rows.out, cols.out}, x.dtype());
+  dispatch_float(op_name(id), x.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    resample_forward<T>(out.data<T>(), x.data<T>(), N * C, rows, cols);
+  });
+  if (needs_grad({&x_in})) {
+    auto node = record_node<ResampleNode>(id, {&x_in}, out);
+    node->rows = std::move(rows);
+    node->cols = std::move(cols);
+    node->planes = N * C;
+  }
+  return out;
+}
+
+}  // namespace auxft::interp

@@ -1,1 +1,0 @@
-namespace auxft {}  // placeholder so the library is never empty

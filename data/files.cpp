@@ -1,0 +1,165 @@
+#include "data/files.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <cctype>
+#include <fstream>
+#include <sstream>
+#include <system_error>
+
+namespace auxft::data {
+
+std::string where(const std::string& file, int64_t line) {
+  return line > 0 ? file + ":" + std::to_string(line) : file;
+}
+
+void data_error(const std::string& file, int64_t line, const std::string& msg) {
+  throw DataError(where(file, line) + ": " + msg);
+}
+
+std::string read_text_file(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) data_error(path.string(), 0, "cannot open file");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  if (in.bad()) data_error(path.string(), 0, "read error");
+  return ss.str();
+}
+
+namespace {
+
+// A name that no other writer (thread or process) uses at the same time.
+fs::path temp_name(const fs::path& path) {
+  static std::atomic<uint64_t> counter{0};
+  // Built with append: GCC 12 warns falsely (-Wrestrict) on "." + std::string.
+  std::string name(1, '.');
+  name.append(path.filename().string()).append(".tmp.").append(std::to_string(::getpid()));
+  name.append(1, '.').append(std::to_string(counter.fetch_add(1)));
+  return path.parent_path() / name;
+}
+
+bool same_content(const fs::path& path, std::string_view content) {
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  if (ec || size != content.size()) return false;
+  std::ifstream in(path, std::ios::binary);
+  std::string buf(content.size(), '\0');
+  in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+  return in.gcount() == static_cast<std::streamsize>(buf.size()) && buf == content;
+}
+
+}  // namespace
+
+bool write_file_atomic(const fs::path& path, std::string_view content) {
+  if (same_content(path, content)) return false;
+  if (path.has_parent_path()) fs::create_directories(path.parent_path());
+  const fs::path tmp = temp_name(path);
+  {
+    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+    if (!out) data_error(tmp.string(), 0, "cannot create file");
+    out.write(content.data(), static_cast<std::streamsize>(content.size()));
+    out.flush();
+    if (!out) {
+      std::error_code ec;
+      fs::remove(tmp, ec);
+      data_error(tmp.string(), 0, "write failed (disk full?)");
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    data_error(path.string(), 0, "cannot rename temp file into place: " + ec.message());
+  }
+  return true;
+}
+
+PlaceMode parse_place_mode(const std::string& s) {
+  if (s == "auto") return PlaceMode::kAuto;
+  if (s == "hardlink") return PlaceMode::kHardlink;
+  if (s == "symlink") return PlaceMode::kSymlink;
+  if (s == "copy") return PlaceMode::kCopy;
+  throw std::invalid_argument("unknown mode '" + s + "' (auto, hardlink, symlink or copy)");
+}
+
+Placed place_file(const fs::path& src, const fs::path& dst, PlaceMode mode) {
+  std::error_code ec;
+  const auto src_size = fs::file_size(src, ec);
+  if (ec) data_error(src.string(), 0, "cannot read source: " + ec.message());
+  // An existing entry of the right size is taken as done: the temp+rename
+  // protocol below means no half-written file can be sitting at dst.
+  const auto dst_size = fs::file_size(dst, ec);
+  if (!ec && dst_size == src_size) return Placed::kExisting;
+
+  fs::create_directories(dst.parent_path());
+  const fs::path tmp = temp_name(dst);
+  Placed how = Placed::kLinked;
+  ec.clear();
+  if (mode == PlaceMode::kSymlink) {
+    fs::create_symlink(fs::absolute(src), tmp, ec);
+  } else if (mode != PlaceMode::kCopy) {
+    fs::create_hard_link(src, tmp, ec);
+  }
+  if (mode == PlaceMode::kCopy || (mode == PlaceMode::kAuto && ec)) {
+    // Hard links fail across file systems (EXDEV) or where not allowed: copy.
+    ec.clear();
+    fs::copy_file(src, tmp, fs::copy_options::overwrite_existing, ec);
+    how = Placed::kCopied;
+  }
+  if (ec) {
+    std::error_code ignore;
+    fs::remove(tmp, ignore);
+    data_error(dst.string(), 0, "cannot place " + src.string() + ": " + ec.message());
+  }
+  fs::rename(tmp, dst, ec);
+  if (ec) {
+    std::error_code ignore;
+    fs::remove(tmp, ignore);
+    data_error(dst.string(), 0, "cannot rename temp file into place: " + ec.message());
+  }
+  return how;
+}
+
+bool is_image_file(const fs::path& p) {
+  std::string ext = p.extension().string();
+  if (ext.empty()) return false;
+  ext = ext.substr(1);
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  static const char* kExts[] = {"bmp", "dng", "jpeg", "jpg", "mpo", "png", "tif", "tiff", "webp", "pfm"};
+  for (const char* e : kExts)
+    if (ext == e) return true;
+  return false;
+}
+
+std::vector<fs::path> list_images(const fs::path& dir) {
+  std::vector<fs::path> out;
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) data_error(dir.string(), 0, "not a directory");
+  for (auto it = fs::recursive_directory_iterator(dir, fs::directory_options::follow_directory_symlink);
+       it != fs::recursive_directory_iterator(); ++it) {
+    const auto name = it->path().filename().string();
+    if (!name.empty() && name[0] == '.') {  // temp files of an interrupted writer, .DS_Store, ...
+      if (it->is_directory()) it.disable_recursion_pending();
+      continue;
+    }
+    if (it->is_regular_file() && is_image_file(it->path())) out.push_back(it->path());
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+fs::path label_path_for(const fs::path& image) {
+  const std::string s = image.string();
+  const std::string sa = "/images/", sb = "/labels/";
+  std::string l = s;
+  const auto pos = s.rfind(sa);
+  if (pos != std::string::npos)
+    l = s.substr(0, pos) + sb + s.substr(pos + sa.size());
+  else if (s.rfind("images/", 0) == 0)  // a relative path starting in images/
+    l = std::string("labels/").append(s, 7);
+  return fs::path(l).replace_extension(".txt");
+}
+
+}  // namespace auxft::data

@@ -1,0 +1,356 @@
+#include "data/openimages.h"
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <unordered_map>
+
+#include "data/csv.h"
+#include "data/labels.h"
+#include "data/progress.h"
+#include "data/remap.h"
+
+namespace auxft::data {
+
+namespace {
+
+std::string first_existing(const std::vector<fs::path>& candidates) {
+  std::error_code ec;
+  for (const auto& p : candidates)
+    if (fs::is_regular_file(p, ec)) return p.string();
+  return {};
+}
+
+std::string out_split_name(const std::string& split) { return split == "validation" ? "val" : split; }
+
+std::string find_annotations(const fs::path& src, const std::string& split) {
+  std::vector<std::string> names;
+  if (split == "train") names = {"oidv6-train-annotations-bbox.csv", "train-annotations-bbox.csv"};
+  else names = {split + "-annotations-bbox.csv"};
+  std::vector<fs::path> cands;
+  for (const auto& n : names) cands.push_back(src / n);
+  for (const auto& n : names) cands.push_back(src / "annotations" / n);
+  cands.push_back(src / split / "labels" / "detections.csv");  // FiftyOne zoo layout
+  return first_existing(cands);
+}
+
+std::string find_descriptions(const fs::path& src, const std::vector<std::string>& splits) {
+  std::vector<fs::path> cands;
+  for (const char* n : {"oidv6-class-descriptions.csv", "oidv7-class-descriptions.csv",
+                        "class-descriptions-boxable.csv", "oidv7-class-descriptions-boxable.csv",
+                        "class-descriptions.csv"}) {
+    cands.push_back(src / n);
+    cands.push_back(src / "metadata" / n);
+  }
+  cands.push_back(src / "metadata" / "classes.csv");
+  for (const auto& s : splits) cands.push_back(src / s / "metadata" / "classes.csv");
+  return first_existing(cands);
+}
+
+// Where an image of this split may be: flat, CVDF shard, FiftyOne.
+fs::path find_image(const fs::path& src, const std::string& split, const std::string& id) {
+  const std::string file = id + ".jpg";
+  std::error_code ec;
+  fs::path p = src / split / file;
+  if (fs::is_regular_file(p, ec)) return p;
+  p = src / (split + "_" + static_cast<char>(std::tolower(static_cast<unsigned char>(id[0])))) / file;
+  if (fs::is_regular_file(p, ec)) return p;
+  p = src / split / "data" / file;
+  if (fs::is_regular_file(p, ec)) return p;
+  return {};
+}
+
+bool parse_double(const std::string& t, double& v) {
+  const auto res = std::from_chars(t.data(), t.data() + t.size(), v);
+  return res.ec == std::errc() && res.ptr == t.data() + t.size() && std::isfinite(v);
+}
+
+// ImageIDs become file names: allow only what OpenImages uses (hex) plus
+// the usual name characters, never a path separator.
+bool valid_image_id(const std::string& id) {
+  if (id.empty() || id.size() > 128) return false;
+  for (unsigned char c : id)
+    if (!(std::isalnum(c) || c == '_' || c == '-')) return false;
+  return true;
+}
+
+// Whether text (whole lines) already holds line (which ends in '\n').
+bool has_line(const std::string& text, const std::string& line) {
+  for (size_t pos = text.find(line); pos != std::string::npos; pos = text.find(line, pos + 1))
+    if (pos == 0 || text[pos - 1] == '\n') return true;
+  return false;
+}
+
+struct PendingImage {
+  std::string id;
+  std::string labels;          // label file content
+  std::vector<int> classes;    // one per line, for the per-class counts
+};
+
+class RowErrors {
+ public:
+  RowErrors(const OpenImagesOptions& opt, int64_t& counter) : opt_(opt), counter_(counter) {}
+  void report(const std::string& file, int64_t line, const std::string& why) {
+    if (!opt_.lenient) data_error(file, line, why + " (use --lenient to skip bad rows)");
+    ++counter_;
+    if (printed_ < opt_.max_warnings && !opt_.quiet) {
+      std::fprintf(stderr, "\nwarning: %s: %s (row skipped)\n", where(file, line).c_str(), why.c_str());
+      ++printed_;
+    }
+  }
+
+ private:
+  const OpenImagesOptions& opt_;
+  int64_t& counter_;
+  int printed_ = 0;
+};
+
+// Streams one annotation CSV and collects the kept boxes per image.
+std::vector<PendingImage> read_split_annotations(const std::string& csv_path,
+                                                 const std::unordered_map<std::string, int>& mid_to_id,
+                                                 const OpenImagesOptions& opt, OpenImagesSplitReport& rep) {
+  CsvReader csv(csv_path);
+  std::vector<std::string> row;
+  if (!csv.next(row)) data_error(csv_path, 0, "empty annotation file");
+  const std::vector<std::string> header = row;
+  int col[7];
+  const char* need[7] = {"ImageID", "LabelName", "XMin", "XMax", "YMin", "YMax", "IsDepiction"};
+  for (int i = 0; i < 7; ++i) {
+    col[i] = CsvReader::find_column(header, need[i]);
+    if (col[i] < 0) data_error(csv_path, csv.line(), std::string("header has no column '") + need[i] + "'");
+  }
+  RowErrors errors(opt, rep.bad_rows);
+  std::vector<PendingImage> images;
+  std::unordered_map<std::string, size_t> index;
+  Progress bar(rep.split + ": reading " + fs::path(csv_path).filename().string(), csv.file_size(), "B",
+               opt.quiet ? nullptr : stderr);
+  while (csv.next(row)) {
+    ++rep.rows;
+    if ((rep.rows & 0x3FFF) == 0) bar.update(csv.bytes_read());
+    if (row.size() != header.size()) {
+      errors.report(csv_path, csv.line(), "expected " + std::to_string(header.size()) + " fields, got " +
+                                              std::to_string(row.size()));
+      continue;
+    }
+    const auto it = mid_to_id.find(row[col[1]]);
+    if (it == mid_to_id.end()) continue;  // not one of the 57 source classes
+    const std::string& dep = row[col[6]];
+    if (dep != "0" && dep != "1" && dep != "-1") {
+      errors.report(csv_path, csv.line(), "IsDepiction is '" + dep + "' (expected 1, 0 or -1)");
+      continue;
+    }
+    if (dep == "1") {
+      ++rep.depiction_dropped;
+      continue;
+    }
+    const std::string& id = row[col[0]];
+    if (!valid_image_id(id)) {
+      errors.report(csv_path, csv.line(), "bad ImageID '" + id + "'");
+      continue;
+    }
+    double x0, x1, y0, y1;
+    if (!parse_double(row[col[2]], x0) || !parse_double(row[col[3]], x1) || !parse_double(row[col[4]], y0) ||
+        !parse_double(row[col[5]], y1)) {
+      errors.report(csv_path, csv.line(), "XMin/XMax/YMin/YMax are not all numbers");
+      continue;
+    }
+    constexpr double kSlack = 1e-6;
+    if (x0 < -kSlack || y0 < -kSlack || x1 > 1 + kSlack || y1 > 1 + kSlack || x1 < x0 || y1 < y0) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "box XMin %g XMax %g YMin %g YMax %g is not inside [0, 1] with min <= max",
+                    x0, x1, y0, y1);
+      errors.report(csv_path, csv.line(), buf);
+      continue;
+    }
+    x0 = std::clamp(x0, 0.0, 1.0), x1 = std::clamp(x1, 0.0, 1.0);
+    y0 = std::clamp(y0, 0.0, 1.0), y1 = std::clamp(y1, 0.0, 1.0);
+    // The reference's formula, in double: w = XMax - XMin, cx = XMin + w/2.
+    const double w = x1 - x0, h = y1 - y0;
+    const std::string line = format_label_line(it->second, x0 + w / 2, y0 + h / 2, w, h);
+    auto [pos, fresh] = index.emplace(id, images.size());
+    if (fresh) images.push_back({id, {}, {}});
+    PendingImage& img = images[pos->second];
+    if (has_line(img.labels, line)) {
+      ++rep.duplicate_boxes;
+      continue;
+    }
+    img.labels += line;
+    img.classes.push_back(it->second);
+  }
+  bar.update(csv.bytes_read());
+  bar.finish();
+  return images;
+}
+
+void import_split(const fs::path& src, const fs::path& out, const std::string& csv_path,
+                  const std::unordered_map<std::string, int>& mid_to_id, int num_classes,
+                  const OpenImagesOptions& opt, OpenImagesSplitReport& rep) {
+  rep.csv = csv_path;
+  rep.per_class.assign(static_cast<size_t>(num_classes), 0);
+  const std::vector<PendingImage> images = read_split_annotations(csv_path, mid_to_id, opt, rep);
+  const fs::path img_dir = out / rep.out_split / "images", lbl_dir = out / rep.out_split / "labels";
+  fs::create_directories(img_dir);
+  fs::create_directories(lbl_dir);
+  Progress bar(rep.split + ": placing images", static_cast<int64_t>(images.size()), "",
+               opt.quiet ? nullptr : stderr);
+  for (size_t i = 0; i < images.size(); ++i) {
+    bar.update(static_cast<int64_t>(i));
+    const PendingImage& img = images[i];
+    const fs::path from = find_image(src, rep.split, img.id);
+    if (from.empty()) {
+      ++rep.missing_images;
+      rep.missing.push_back(img.id);
+      continue;
+    }
+    switch (place_file(from, img_dir / (img.id + ".jpg"), opt.place)) {
+      case Placed::kExisting: ++rep.existing; break;
+      case Placed::kLinked: ++rep.linked; break;
+      case Placed::kCopied: ++rep.copied; break;
+    }
+    if (write_file_atomic(lbl_dir / (img.id + ".txt"), img.labels)) ++rep.labels_written;
+    else ++rep.labels_unchanged;
+    ++rep.images;
+    for (int c : img.classes) ++rep.per_class[static_cast<size_t>(c)];
+    rep.boxes += static_cast<int64_t>(img.classes.size());
+  }
+  bar.update(static_cast<int64_t>(images.size()));
+  bar.finish();
+  const fs::path missing_file = out / rep.out_split / "missing_images.txt";
+  if (!rep.missing.empty()) {
+    std::string text;
+    for (const auto& id : rep.missing) text += id + "\n";
+    write_file_atomic(missing_file, text);
+  } else {
+    std::error_code ec;
+    fs::remove(missing_file, ec);  // left by an earlier run whose images have arrived since
+  }
+}
+
+std::string data_yaml_text(const fs::path& src, const fs::path& out, const std::vector<std::string>& names,
+                           const std::vector<OpenImagesSplitReport>& splits) {
+  std::string y = "# YOLO dataset written by `auxft data openimages` from " + src.string() + "\n";
+  y += "# (AuXFT 31-class remap, IsDepiction == 1 boxes dropped)\n";
+  y += "path: " + fs::absolute(out).lexically_normal().string() + "\n";
+  for (const char* s : {"train", "val", "test"})
+    for (const auto& r : splits)
+      if (r.out_split == s) y += std::string(s) + ": " + s + "/images\n";
+  y += "names:\n";
+  for (size_t i = 0; i < names.size(); ++i) y += "  " + std::to_string(i) + ": " + names[i] + "\n";
+  return y;
+}
+
+}  // namespace
+
+std::vector<std::pair<std::string, std::string>> read_class_descriptions(const std::string& path) {
+  CsvReader csv(path);
+  std::vector<std::pair<std::string, std::string>> out;
+  std::vector<std::string> row;
+  bool first = true;
+  while (csv.next(row)) {
+    if (first && row.size() >= 2 && row[0] == "LabelName" && row[1] == "DisplayName") {
+      first = false;  // a header row (oidv6/v7 files have one, the v5 boxable file does not)
+      continue;
+    }
+    first = false;
+    if (row.size() != 2) data_error(path, csv.line(), "expected 2 fields LabelName,DisplayName, got " + std::to_string(row.size()));
+    out.emplace_back(row[0], row[1]);
+  }
+  return out;
+}
+
+OpenImagesReport import_openimages(const OpenImagesOptions& opt) {
+  const fs::path src(opt.src), out(opt.out);
+  std::error_code ec;
+  if (!fs::is_directory(src, ec)) data_error(opt.src, 0, "OpenImages source folder does not exist");
+  const ClassRemap remap = ClassRemap::load(opt.remap.empty() ? find_table(kRemapTableName) : opt.remap);
+  const std::string desc_path = opt.classes.empty() ? find_descriptions(src, opt.splits) : opt.classes;
+  if (desc_path.empty())
+    data_error(opt.src, 0, "no class-descriptions CSV found (e.g. oidv6-class-descriptions.csv); pass --classes");
+
+  // DisplayName -> MIDs, then MID -> target id via the remap table.
+  std::unordered_map<std::string, std::vector<std::string>> mids_of;
+  for (const auto& [mid, name] : read_class_descriptions(desc_path)) mids_of[name].push_back(mid);
+  OpenImagesReport report;
+  report.names = remap.names();
+  std::unordered_map<std::string, int> mid_to_id;
+  for (const auto& e : remap.entries()) {
+    const auto it = mids_of.find(e.display_name);
+    if (it == mids_of.end()) {
+      report.remap_missing.push_back(e.display_name);
+      continue;
+    }
+    if (it->second.size() > 1 && !opt.quiet)
+      std::fprintf(stderr, "warning: %s: display name '%s' has %zu LabelNames; all are used\n",
+                   desc_path.c_str(), e.display_name.c_str(), it->second.size());
+    for (const auto& mid : it->second) mid_to_id[mid] = e.target_id;
+  }
+  if (mid_to_id.empty())
+    data_error(desc_path, 0, "none of the remap table's display names occur in this class-descriptions file");
+  if (!report.remap_missing.empty() && !opt.quiet) {
+    std::fprintf(stderr, "note: %zu remap display names are not in %s:", report.remap_missing.size(),
+                 desc_path.c_str());
+    for (const auto& n : report.remap_missing) std::fprintf(stderr, " '%s'", n.c_str());
+    std::fprintf(stderr, "\n");
+  }
+
+  for (std::string split : opt.splits) {
+    if (split == "val") split = "validation";
+    if (split != "train" && split != "validation" && split != "test")
+      throw DataError("unknown split '" + split + "' (train, validation or test)");
+    const std::string csv_path = find_annotations(src, split);
+    if (csv_path.empty()) {
+      if (opt.splits_given)
+        data_error(opt.src, 0, "no annotation CSV for split '" + split + "' (e.g. " + split + "-annotations-bbox.csv)");
+      continue;
+    }
+    OpenImagesSplitReport rep;
+    rep.split = split;
+    rep.out_split = out_split_name(split);
+    import_split(src, out, csv_path, mid_to_id, remap.num_classes(), opt, rep);
+    report.splits.push_back(std::move(rep));
+  }
+  if (report.splits.empty()) data_error(opt.src, 0, "no annotation CSVs found (e.g. validation-annotations-bbox.csv)");
+  report.data_yaml = (out / "data.yaml").string();
+  write_file_atomic(report.data_yaml, data_yaml_text(src, out, report.names, report.splits));
+  return report;
+}
+
+std::string format_report(const OpenImagesReport& r) {
+  std::string s;
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%4s %-12s", "id", "class");
+  s += buf;
+  for (const auto& sp : r.splits) {
+    std::snprintf(buf, sizeof buf, " %10s", sp.out_split.c_str());
+    s += buf;
+  }
+  s += "\n";
+  for (size_t c = 0; c < r.names.size(); ++c) {
+    std::snprintf(buf, sizeof buf, "%4zu %-12s", c, r.names[c].c_str());
+    s += buf;
+    for (const auto& sp : r.splits) {
+      std::snprintf(buf, sizeof buf, " %10lld", static_cast<long long>(sp.per_class[c]));
+      s += buf;
+    }
+    s += "\n";
+  }
+  for (const auto& sp : r.splits) {
+    std::snprintf(buf, sizeof buf,
+                  "%s: %lld rows, %lld images, %lld boxes; dropped %lld IsDepiction, %lld duplicate, %lld bad rows; "
+                  "%lld images missing; images %lld linked, %lld copied, %lld already there; labels %lld written, "
+                  "%lld unchanged\n",
+                  sp.out_split.c_str(), static_cast<long long>(sp.rows), static_cast<long long>(sp.images),
+                  static_cast<long long>(sp.boxes), static_cast<long long>(sp.depiction_dropped),
+                  static_cast<long long>(sp.duplicate_boxes), static_cast<long long>(sp.bad_rows),
+                  static_cast<long long>(sp.missing_images), static_cast<long long>(sp.linked),
+                  static_cast<long long>(sp.copied), static_cast<long long>(sp.existing),
+                  static_cast<long long>(sp.labels_written), static_cast<long long>(sp.labels_unchanged));
+    s += buf;
+    if (sp.missing_images > 0) s += "  missing images listed in " + sp.out_split + "/missing_images.txt\n";
+  }
+  s += "dataset: " + r.data_yaml + "\n";
+  return s;
+}
+
+}  // namespace auxft::data

@@ -1,0 +1,75 @@
+// Procedural objects for the synthetic benchmark (`auxft data synth`).
+//
+// Each coarse class has one fixed shape (bottle, mug, ball, book, alarm
+// clock, phone), so the class is told apart by geometry. Instances of a class
+// share the shape exactly and differ only in appearance: three colours and a
+// texture pattern (solid, stripes, checker, dots, gradient, rings, blotches),
+// all derived from (seed, class, instance id). This mirrors the AuXFT setting:
+// the detector learns coarse classes, personalization must separate
+// instances by colour/texture, which is what the oracle features describe.
+//
+// Objects are drawn upright on a canonical canvas (height kCanvasH) with a
+// mask; the scene composer (synth_scene.h) scales, rotates and places them.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace auxft::data::synth {
+
+// splitmix64 of a combined with b: independent streams per (seed, split,
+// image, ...), so every image is a pure function of its ids and images can be
+// drawn on several threads with the same result.
+inline uint64_t mix_seed(uint64_t a, uint64_t b) {
+  uint64_t z = a ^ (b + 0x9E3779B97F4A7C15ull + (a << 6) + (a >> 2));
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+enum class Shape : int { kBottle, kMug, kBall, kBook, kClock, kPhone, kCone };
+
+struct SynthClass {
+  std::string key;                         // "bottle", used in file names
+  Shape shape;
+  std::vector<std::string> display_names;  // OpenImages DisplayNames written to the CSV
+  bool distractor = false;                 // a class outside the remap table
+};
+
+// The classes in the fixed order that defines their index: 6 coarse classes
+// whose display names are in the AuXFT remap table (bottle, mug, ball, book,
+// clock, phone), then one distractor ("Traffic cone") that the importer
+// must drop because the table does not list it.
+const std::vector<SynthClass>& synth_classes();
+constexpr int kNumCoarse = 6;
+constexpr int kCanvasH = 192;  // canonical object height in pixels
+
+enum class Pattern : int { kSolid, kStripes, kDiagonal, kChecker, kDots, kGradient, kRings, kBlotches };
+constexpr int kNumPatterns = 8;
+
+struct Appearance {
+  cv::Vec3b c1, c2, c3;  // main, pattern and detail colours (BGR)
+  Pattern pattern = Pattern::kSolid;
+  double period = 16;    // pattern period in canvas pixels
+  double angle = 0;      // pattern orientation (radians)
+  uint64_t texture_seed = 0;
+};
+
+// The appearance of instance `instance` of class `cls`; a pure function of
+// its arguments. Instances with different ids get different colours and, for
+// ids in the same group of kNumPatterns, different patterns.
+Appearance instance_appearance(uint64_t seed, int cls, int instance);
+
+struct ObjectImage {
+  cv::Mat bgr;   // CV_8UC3, kCanvasH high
+  cv::Mat mask;  // CV_8UC1, 255 inside the object
+};
+
+// Draws the class's shape with the instance's appearance. flat: no shading
+// (used for depictions: a picture of the object on a poster).
+ObjectImage render_object(const SynthClass& cls, const Appearance& app, bool flat = false);
+
+}  // namespace auxft::data::synth

@@ -1,0 +1,25 @@
+// Conv: ultralytics' basic block, Conv2d (no bias, auto padding k/2) ->
+// BatchNorm2d (eps 1e-3, momentum 0.03) -> SiLU. State-dict children "conv"
+// and "bn", so a Conv named P owns P.conv.weight and P.bn.{weight, bias,
+// running_mean, running_var, num_batches_tracked}.
+//
+// No hand-written backward: gradients flow through the tape over conv2d,
+// batch_norm2d and silu. Checked by tests/nn/modules_grad_test.cpp.
+#pragma once
+
+#include <memory>
+
+#include "nn/layers.h"
+
+namespace auxft::nn {
+
+class Conv : public UnaryModule {
+ public:
+  Conv(int64_t c1, int64_t c2, int64_t k = 1, int64_t stride = 1, Generator* gen = nullptr);
+  Tensor forward(const Tensor& x) override;
+
+  std::shared_ptr<Conv2d> conv;
+  std::shared_ptr<BatchNorm2d> bn;
+};
+
+}  // namespace auxft::nn

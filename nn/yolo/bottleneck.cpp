@@ -1,0 +1,22 @@
+// Bottleneck (see nn/yolo/bottleneck.h).
+#include "nn/yolo/bottleneck.h"
+
+#include "core/autograd/tape.h"
+
+namespace auxft::nn {
+
+Bottleneck::Bottleneck(int64_t c1, int64_t c2, bool shortcut, std::array<int64_t, 2> k, double e,
+                       Generator* gen)
+    : add(shortcut && c1 == c2) {
+  const auto c_ = static_cast<int64_t>(static_cast<double>(c2) * e);
+  cv1 = register_module("cv1", std::make_shared<Conv>(c1, c_, k[0], 1, gen));
+  cv2 = register_module("cv2", std::make_shared<Conv>(c_, c2, k[1], 1, gen));
+}
+
+Tensor Bottleneck::forward(const Tensor& x) {
+  ModuleScope scope(name());
+  Tensor y = cv2->forward(cv1->forward(x));
+  return add ? auxft::add(x, y) : y;
+}
+
+}  // namespace auxft::nn

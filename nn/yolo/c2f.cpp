@@ -1,0 +1,26 @@
+// C2f (see nn/yolo/c2f.h).
+#include "nn/yolo/c2f.h"
+
+#include "core/autograd/tape.h"
+
+namespace auxft::nn {
+
+C2f::C2f(int64_t c1, int64_t c2, int64_t n, bool shortcut, double e, Generator* gen)
+    : c(static_cast<int64_t>(static_cast<double>(c2) * e)) {
+  cv1 = register_module("cv1", std::make_shared<Conv>(c1, 2 * c, 1, 1, gen));
+  cv2 = register_module("cv2", std::make_shared<Conv>((2 + n) * c, c2, 1, 1, gen));
+  m = register_module("m", std::make_shared<Sequential>());
+  for (int64_t i = 0; i < n; ++i) m->push_back(std::make_shared<Bottleneck>(c, c, shortcut, std::array<int64_t, 2>{3, 3}, 1.0, gen));
+}
+
+Tensor C2f::forward(const Tensor& x) {
+  ModuleScope scope(name());
+  std::vector<Tensor> y = split(cv1->forward(x), {c, c}, 1);
+  {
+    ModuleScope ms(m->name());
+    for (size_t i = 0; i < m->size(); ++i) y.push_back((*m)[i].forward(y.back()));
+  }
+  return cv2->forward(concat(y, 1));
+}
+
+}  // namespace auxft::nn

@@ -1,0 +1,30 @@
+// SPPF (see nn/yolo/sppf.h).
+#include "nn/yolo/sppf.h"
+
+#include "core/autograd/tape.h"
+
+namespace auxft::nn {
+
+SPPF::SPPF(int64_t c1, int64_t c2, int64_t k, Generator* gen) {
+  const int64_t c_ = c1 / 2;
+  cv1 = register_module("cv1", std::make_shared<Conv>(c1, c_, 1, 1, gen));
+  cv2 = register_module("cv2", std::make_shared<Conv>(c_ * 4, c2, 1, 1, gen));
+  pool.kernel = {k, k};
+  pool.stride = {1, 1};
+  pool.padding = {k / 2, k / 2};
+}
+
+Tensor SPPF::forward(const Tensor& x) {
+  ModuleScope scope(name());
+  Tensor x1 = cv1->forward(x);
+  Tensor y1, y2, y3;
+  {
+    ModuleScope ms("m");
+    y1 = max_pool2d(x1, pool);
+    y2 = max_pool2d(y1, pool);
+    y3 = max_pool2d(y2, pool);
+  }
+  return cv2->forward(concat({x1, y1, y2, y3}, 1));
+}
+
+}  // namespace auxft::nn

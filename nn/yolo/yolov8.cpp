@@ -1,0 +1,112 @@
+// YOLOv8 model assembly (see nn/yolo/yolov8.h).
+#include "nn/yolo/yolov8.h"
+
+#include <cmath>
+#include <stdexcept>
+
+#include "core/autograd/grad_mode.h"
+#include "core/autograd/tape.h"
+#include "core/random.h"
+
+namespace auxft::nn {
+
+YoloV8Scale yolov8_scale(char letter) {
+  switch (letter) {
+    case 'n': return {'n', 0.33, 0.25, 1024};
+    case 's': return {'s', 0.33, 0.50, 1024};
+    case 'm': return {'m', 0.67, 0.75, 768};
+    case 'l': return {'l', 1.00, 1.00, 512};
+    case 'x': return {'x', 1.00, 1.25, 512};
+    default: break;
+  }
+  throw std::invalid_argument(std::string("yolov8: unknown scale '") + letter + "' (expected n, s, m, l or x)");
+}
+
+int64_t yolov8_channels(int64_t c, const YoloV8Scale& s) {
+  // make_divisible(min(c, max_channels) * width, 8): a ceiling to a multiple of 8.
+  const double v = static_cast<double>(std::min(c, s.max_channels)) * s.width;
+  return static_cast<int64_t>(std::ceil(v / 8.0)) * 8;
+}
+
+int64_t yolov8_repeats(int64_t n, const YoloV8Scale& s) {
+  // Python round (ties to even) is nearbyint in the default rounding mode.
+  return n > 1 ? std::max<int64_t>(static_cast<int64_t>(std::nearbyint(double(n) * s.depth)), 1) : n;
+}
+
+YoloV8::YoloV8(const YoloV8Options& opt) : opt_(opt) {
+  const YoloV8Scale sc = yolov8_scale(opt.scale);
+  auto C = [&](int64_t c) { return yolov8_channels(c, sc); };
+  auto N = [&](int64_t n) { return yolov8_repeats(n, sc); };
+  Generator gen_storage(opt.seed);
+  Generator* gen = opt.init ? &gen_storage : nullptr;
+
+  model_ = register_module("model", std::make_shared<ModuleList>());
+  auto add = [&](auto m) {
+    model_->push_back(m);
+    return m;
+  };
+  // backbone
+  l0_ = add(std::make_shared<Conv>(3, C(64), 3, 2, gen));
+  l1_ = add(std::make_shared<Conv>(C(64), C(128), 3, 2, gen));
+  l2_ = add(std::make_shared<C2f>(C(128), C(128), N(3), true, 0.5, gen));
+  l3_ = add(std::make_shared<Conv>(C(128), C(256), 3, 2, gen));
+  l4_ = add(std::make_shared<C2f>(C(256), C(256), N(6), true, 0.5, gen));
+  l5_ = add(std::make_shared<Conv>(C(256), C(512), 3, 2, gen));
+  l6_ = add(std::make_shared<C2f>(C(512), C(512), N(6), true, 0.5, gen));
+  l7_ = add(std::make_shared<Conv>(C(512), C(1024), 3, 2, gen));
+  l8_ = add(std::make_shared<C2f>(C(1024), C(1024), N(3), true, 0.5, gen));
+  l9_ = add(std::make_shared<SPPF>(C(1024), C(1024), 5, gen));
+  // head
+  l10_ = add(std::make_shared<Upsample>(2));
+  l11_ = add(std::make_shared<Concat>());
+  l12_ = add(std::make_shared<C2f>(C(1024) + C(512), C(512), N(3), false, 0.5, gen));
+  l13_ = add(std::make_shared<Upsample>(2));
+  l14_ = add(std::make_shared<Concat>());
+  l15_ = add(std::make_shared<C2f>(C(512) + C(256), C(256), N(3), false, 0.5, gen));
+  l16_ = add(std::make_shared<Conv>(C(256), C(256), 3, 2, gen));
+  l17_ = add(std::make_shared<Concat>());
+  l18_ = add(std::make_shared<C2f>(C(256) + C(512), C(512), N(3), false, 0.5, gen));
+  l19_ = add(std::make_shared<Conv>(C(512), C(512), 3, 2, gen));
+  l20_ = add(std::make_shared<Concat>());
+  l21_ = add(std::make_shared<C2f>(C(512) + C(1024), C(1024), N(3), false, 0.5, gen));
+  l22_ = add(std::make_shared<Detect>(opt.nc, std::vector<int64_t>{C(256), C(512), C(1024)}, gen));
+
+  if (opt.init) {
+    l22_->bias_init();
+    // ultralytics builds the model, probes the strides with one training-mode
+    // forward of zeros (BN momentum still torch's 0.1, every activation 0),
+    // and only then sets momentum 0.03. A fresh model therefore carries
+    // running_var 0.9 and num_batches_tracked 1 in every BN; do the same so
+    // that untrained models compare equal.
+    NoGradGuard no_grad;
+    for (auto& [path, m] : named_modules())
+      if (auto* bn = dynamic_cast<BatchNorm2d*>(m)) {
+        bn->running_var.fill_(0.9);
+        bn->num_batches_tracked.fill_(1);
+      }
+  }
+}
+
+std::vector<int64_t> YoloV8::feature_channels() const {
+  const YoloV8Scale sc = yolov8_scale(opt_.scale);
+  return {yolov8_channels(256, sc), yolov8_channels(512, sc), yolov8_channels(1024, sc)};
+}
+
+YoloV8Output YoloV8::forward(const Tensor& x) {
+  if (x.dim() != 4 || x.size(1) != 3 || x.size(2) % 32 != 0 || x.size(3) % 32 != 0)
+    shape_error("YoloV8", "input must be [B, 3, H, W] with H, W multiples of 32, got " + shape_str(x.shape()));
+  ModuleScope scope("model");
+  Tensor y = l1_->forward(l0_->forward(x));
+  y = l3_->forward(l2_->forward(y));
+  const Tensor p3 = l4_->forward(y);                      // 4
+  const Tensor p4 = l6_->forward(l5_->forward(p3));       // 6
+  const Tensor p5 = l9_->forward(l8_->forward(l7_->forward(p4)));  // 9
+  const Tensor h12 = l12_->forward(l11_->forward({l10_->forward(p5), p4}));
+  const Tensor o15 = l15_->forward(l14_->forward({l13_->forward(h12), p3}));
+  const Tensor o18 = l18_->forward(l17_->forward({l16_->forward(o15), h12}));
+  const Tensor o21 = l21_->forward(l20_->forward({l19_->forward(o18), p5}));
+  Detect::Output d = l22_->forward({o15, o18, o21});
+  return {{o15, o18, o21}, std::move(d.maps), std::move(d.y)};
+}
+
+}  // namespace auxft::nn

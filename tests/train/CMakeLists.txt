@@ -1,0 +1,6 @@
+file(GLOB TRAIN_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(TRAIN_TEST_SOURCES)
+  add_executable(train_tests ${TRAIN_TEST_SOURCES})
+  target_link_libraries(train_tests PRIVATE auxft_train auxft_gradcheck GTest::gtest_main)
+  gtest_discover_tests(train_tests PROPERTIES LABELS train DISCOVERY_TIMEOUT 60)
+endif()
