@@ -49,7 +49,7 @@ AxisTable cubic_table(int64_t in, int64_t out, bool align_corners, std::optional
                                                 : static_cast<double>(in) / static_cast<double>(out);
   for (int64_t d = 0; d < out; ++d) {
     const double src = align_corners ? step * static_cast<double>(d)
-                                     : std::max(step * (static_cast<double>(d) + 0.5) - 0.5, 0.0);
+                                     : step * (static_cast<double>(d) + 0.5) - 0.5;
     const double fl = std::floor(src);
     const int64_t i = static_cast<int64_t>(fl);
     const double f = src - fl;

@@ -37,79 +37,119 @@ struct Taps {
         taps(t.taps) {}
 };
 
+// ---- one plane, one axis ----------------------------------------------------
+// Along rows: whole-row axpys, contiguous in the row length L (vectorises).
+//   out (t.out, L) = sum_a w * in[index, :]     in (t.in, L)
+template <typename T>
+void rows_apply(T* out, const T* in, const Taps<T>& t, int64_t n_out, int64_t L) {
+  for (int64_t o = 0; o < n_out; ++o) {
+    const int64_t* idx = t.index + o * t.taps;
+    const T* w = t.weight.data() + o * t.taps;
+    T* orow = out + o * L;
+    const T* i0 = in + idx[0] * L;
+    for (int64_t l = 0; l < L; ++l) orow[l] = w[0] * i0[l];
+    for (int32_t a = 1; a < t.count[o]; ++a) {
+      const T* ia = in + idx[a] * L;
+      const T wa = w[a];
+      for (int64_t l = 0; l < L; ++l) orow[l] += wa * ia[l];
+    }
+  }
+}
+// Adjoint of rows_apply: din (t.in, L) += scatter of dout (t.out, L).
+template <typename T>
+void rows_adjoint(T* din, const T* dout, const Taps<T>& t, int64_t n_out, int64_t L) {
+  for (int64_t o = 0; o < n_out; ++o) {
+    const int64_t* idx = t.index + o * t.taps;
+    const T* w = t.weight.data() + o * t.taps;
+    const T* g = dout + o * L;
+    for (int32_t a = 0; a < t.count[o]; ++a) {
+      T* d = din + idx[a] * L;
+      const T wa = w[a];
+      for (int64_t l = 0; l < L; ++l) d[l] += wa * g[l];
+    }
+  }
+}
+// Along columns: a gather per output element.
+//   out (R, OW)[r, ow] = sum_b w * in[r, index]     in (R, W)
+template <typename T>
+void cols_apply(T* out, const T* in, const Taps<T>& t, int64_t R, int64_t W, int64_t OW) {
+  for (int64_t r = 0; r < R; ++r) {
+    const T* ir = in + r * W;
+    T* orow = out + r * OW;
+    for (int64_t o = 0; o < OW; ++o) {
+      const int64_t* idx = t.index + o * t.taps;
+      const T* w = t.weight.data() + o * t.taps;
+      T acc = w[0] * ir[idx[0]];
+      for (int32_t b = 1; b < t.count[o]; ++b) acc += w[b] * ir[idx[b]];
+      orow[o] = acc;
+    }
+  }
+}
+// Adjoint of cols_apply: din (R, W) += scatter of dout (R, OW).
+template <typename T>
+void cols_adjoint(T* din, const T* dout, const Taps<T>& t, int64_t R, int64_t W, int64_t OW) {
+  for (int64_t r = 0; r < R; ++r) {
+    const T* g = dout + r * OW;
+    T* d = din + r * W;
+    for (int64_t o = 0; o < OW; ++o) {
+      const int64_t* idx = t.index + o * t.taps;
+      const T* w = t.weight.data() + o * t.taps;
+      for (int32_t b = 0; b < t.count[o]; ++b) d[idx[b]] += w[b] * g[o];
+    }
+  }
+}
+
+// The column pass is the slow (gather) one, so run it on the smaller of the
+// two row counts: first when rows are upsampled (H <= OH), else last.
+bool columns_first(const AxisTable& rows) { return rows.in <= rows.out; }
+
 // x (P,H,W) -> out (P,OH,OW), P = N*C planes, all contiguous.
 template <typename T>
 void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_t,
                       const AxisTable& cols_t) {
   const int64_t H = rows_t.in, OH = rows_t.out, W = cols_t.in, OW = cols_t.out;
   const Taps<T> rows(rows_t), cols(cols_t);
-  const int64_t cost = H * OW * cols.taps + OH * OW * rows.taps;
+  const bool cfirst = columns_first(rows_t);
+  const int64_t cost = cfirst ? H * OW * cols.taps + OH * OW * rows.taps
+                              : OH * W * rows.taps + OH * OW * cols.taps;
   parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
-    std::vector<T> tmp(static_cast<size_t>(H * OW));
+    std::vector<T> tmp(static_cast<size_t>(cfirst ? H * OW : OH * W));
     for (int64_t p = p0; p < p1; ++p) {
       const T* xp = x + p * H * W;
       T* op = out + p * OH * OW;
-      for (int64_t h = 0; h < H; ++h) {
-        const T* xr = xp + h * W;
-        T* tr = tmp.data() + h * OW;
-        for (int64_t ow = 0; ow < OW; ++ow) {
-          const int64_t* ci = cols.index + ow * cols.taps;
-          const T* cw = cols.weight.data() + ow * cols.taps;
-          T acc = cw[0] * xr[ci[0]];
-          for (int32_t b = 1; b < cols.count[ow]; ++b) acc += cw[b] * xr[ci[b]];
-          tr[ow] = acc;
-        }
-      }
-      // Rows: whole-row axpys over tmp, contiguous in ow (vectorises).
-      for (int64_t oh = 0; oh < OH; ++oh) {
-        const int64_t* ri = rows.index + oh * rows.taps;
-        const T* rw = rows.weight.data() + oh * rows.taps;
-        T* orow = op + oh * OW;
-        const T* t0 = tmp.data() + ri[0] * OW;
-        for (int64_t ow = 0; ow < OW; ++ow) orow[ow] = rw[0] * t0[ow];
-        for (int32_t a = 1; a < rows.count[oh]; ++a) {
-          const T* ta = tmp.data() + ri[a] * OW;
-          const T w = rw[a];
-          for (int64_t ow = 0; ow < OW; ++ow) orow[ow] += w * ta[ow];
-        }
+      if (cfirst) {
+        cols_apply(tmp.data(), xp, cols, H, W, OW);  // tmp (H, OW)
+        rows_apply(op, tmp.data(), rows, OH, OW);
+      } else {
+        rows_apply(tmp.data(), xp, rows, OH, W);     // tmp (OH, W)
+        cols_apply(op, tmp.data(), cols, OH, W, OW);
       }
     }
   });
 }
 
-// dinp (P,H,W) += adjoint applied to dout (P,OH,OW).
+// dinp (P,H,W) += adjoint applied to dout (P,OH,OW): the forward's passes
+// transposed, in reverse order.
 template <typename T>
 void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& rows_t,
                        const AxisTable& cols_t) {
   const int64_t H = rows_t.in, OH = rows_t.out, W = cols_t.in, OW = cols_t.out;
   const Taps<T> rows(rows_t), cols(cols_t);
-  const int64_t cost = H * OW * cols.taps + OH * OW * rows.taps;
+  const bool cfirst = columns_first(rows_t);
+  const int64_t cost = cfirst ? H * OW * cols.taps + OH * OW * rows.taps
+                              : OH * W * rows.taps + OH * OW * cols.taps;
   parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
-    std::vector<T> dtmp(static_cast<size_t>(H * OW));
+    std::vector<T> dtmp(static_cast<size_t>(cfirst ? H * OW : OH * W));
     for (int64_t p = p0; p < p1; ++p) {
       const T* gp = dout + p * OH * OW;
       T* dp = dinp + p * H * W;
       std::fill(dtmp.begin(), dtmp.end(), T(0));
-      // Adjoint of pass 2: scatter each output row into its source rows.
-      for (int64_t oh = 0; oh < OH; ++oh) {
-        const int64_t* ri = rows.index + oh * rows.taps;
-        const T* rw = rows.weight.data() + oh * rows.taps;
-        const T* g = gp + oh * OW;
-        for (int32_t a = 0; a < rows.count[oh]; ++a) {
-          T* d = dtmp.data() + ri[a] * OW;
-          const T w = rw[a];
-          for (int64_t ow = 0; ow < OW; ++ow) d[ow] += w * g[ow];
-        }
-      }
-      // Adjoint of pass 1: scatter each tmp column into its source columns.
-      for (int64_t h = 0; h < H; ++h) {
-        const T* g = dtmp.data() + h * OW;
-        T* d = dp + h * W;
-        for (int64_t ow = 0; ow < OW; ++ow) {
-          const int64_t* ci = cols.index + ow * cols.taps;
-          const T* cw = cols.weight.data() + ow * cols.taps;
-          for (int32_t b = 0; b + 1 < cols.count[ow]; ++b) d[ci[b]] += cw[b] * g[ow];
-        }
+      if (cfirst) {
+        rows_adjoint(dtmp.data(), gp, rows, OH, OW);  // dtmp (H, OW)
+        cols_adjoint(dp, dtmp.data(), cols, H, W, OW);
+      } else {
+        cols_adjoint(dtmp.data(), gp, cols, OH, W, OW);  // dtmp (OH, W)
+        rows_adjoint(dp, dtmp.data(), rows, OH, W);
       }
     }
   });

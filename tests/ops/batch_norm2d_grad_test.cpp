@@ -34,7 +34,7 @@ struct WorstError {
 
 // N in {1,2,3}, C in {1,3,5}, odd H and W; N*H*W > 1 (training needs it).
 const std::vector<Shape> kShapes = {{1, 3, 3, 1}, {2, 1, 1, 3}, {3, 5, 1, 1}, {1, 5, 3, 3},
-                                    {2, 3, 3, 1}, {3, 1, 3, 3}, {2, 5, 1, 3}, {1, 1, 5, 3}};
+                                    {2, 3, 1, 1}, {3, 1, 3, 3}, {2, 5, 1, 3}, {1, 1, 5, 3}};
 
 // Leaves: x, then weight and/or bias depending on the seed (seed % 4: 0 none,
 // 1 weight only, 2 bias only, 3 both), so the undefined = 1 / 0 paths run too.
@@ -129,22 +129,22 @@ TEST(Gradcheck, batch_norm2d_fast_mode) {
   }
 }
 
-// R14: with M = N*H*W of 2 or 3 the normalised values sit near +-1 and the
-// Jacobian is ill-conditioned (large entries cancelling); Ridders'
-// extrapolation gives a second, independent numerical reference.
+// R14: with a small M = N*H*W the Jacobian is ill-conditioned (each channel's
+// block has the null vectors 1 and xhat, so its entries cancel); Ridders'
+// extrapolation gives a second, independent numerical reference. M = 3..5
+// here. Not M = 2: there out = w * sign(d) * |d| / sqrt(d^2 + eps) with
+// d = (x_0 - x_1) / 2, a step smoothed over ~sqrt(eps) = 0.03, and Ceres'
+// Ridders starts at a step of max(1e-2, 1e-2 |x|) * 2^5 >= 0.32 that jumps
+// across it as across a kink (seen: rel err 0.95 where central differences
+// agree). M = 2 is covered by central differences in batch_norm2d_training.
 TEST(Gradcheck, batch_norm2d_ridders) {
   WorstError worst{"batch_norm2d_ridders"};
-  const std::vector<Shape> small = {{1, 2, 1, 3}, {2, 3, 1, 1}, {3, 1, 1, 1}, {1, 1, 3, 1}};
+  const std::vector<Shape> small = {{1, 2, 1, 3}, {3, 3, 1, 1}, {1, 1, 5, 1}, {1, 5, 3, 1}};
   testing::GradcheckOptions opts;
   opts.ridders = true;
   for (uint64_t seed : testing::gradcheck_seeds()) {
     const Shape& s = small[seed % small.size()];
-    // Values close together (spread 0.1) make var comparable to eps. They are
-    // centred on 0 because Ceres' Ridders starts at a step of 1e-2 * |x|: at
-    // x ~ 1 that step (0.01) is a third of the spread, and its extrapolation
-    // tableau then stops on a wrong estimate (seen: rel err 0.4 where central
-    // differences agree with the VJP to 1e-7).
-    Tensor x = rand_leaf(s, seed, -0.05, 0.05);
+    Tensor x = rand_leaf(s, seed);
     Tensor w = rand_leaf({s[1]}, seed + 50, 0.5, 1.5), b = rand_leaf({s[1]}, seed + 60);
     worst.add(gradcheck1("batch_norm2d(ridders)", [&](const std::vector<Tensor>& v) {
       return batch_norm2d(v[0], v[1], v[2], Tensor(), Tensor(), true, kMomentum, kEps);

@@ -6,6 +6,7 @@
 // to rounding: any error is a wrong tap, weight or adjoint.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 
 #include "core/autograd/tape.h"
@@ -46,6 +47,7 @@ Tensor apply(Mode m, const Tensor& x, std::array<int64_t, 2> size, bool align_co
 }
 
 void check_small(const char* label, Mode m, bool align_corners) {
+  double max_abs = 0, max_rel = 0;
   for (uint64_t seed : testing::gradcheck_seeds()) {
     const Case& c = kSmall[seed % kSmall.size()];
     Tensor x = rand_leaf(c.in, seed);
@@ -54,9 +56,12 @@ void check_small(const char* label, Mode m, bool align_corners) {
     auto r = gradcheck1(label, [&](const std::vector<Tensor>& v) { return apply(m, v[0], c.size, align_corners); },
                         {x}, seed, opt);
     EXPECT_FALSE(r.fast_mode) << label;
-    if (seed == 1) std::printf("%s", r.report.c_str());  // the summary line: max errors
     EXPECT_GRADCHECK(r);
+    max_abs = std::max(max_abs, r.max_abs_error);
+    max_rel = std::max(max_rel, r.max_rel_error);
   }
+  std::printf("%s: %zu seeds, full Jacobian, max abs err %.2e, max rel err %.2e\n", label,
+              testing::gradcheck_seeds().size(), max_abs, max_rel);
 }
 
 // Real factors: one plane or two, fast mode (v^T J u).

@@ -141,20 +141,24 @@ TEST(Gradcheck, cross_entropy_soft_permuted_input) {
   }
 }
 
-// The ill-conditioned regime (near one-hot softmax), second probe with Ridders.
-TEST(Gradcheck, cross_entropy_soft_ridders) {
-  Worst w{"cross_entropy_soft(ridders)"};
+// The ill-conditioned regime (near one-hot softmax): large logits (std 8)
+// with central differences, and a second probe with Ridders at std 3 (its
+// first step, 1e-2 * |x|, is too coarse for |x| ~ 20: see softmax_grad_test.cpp).
+void check_ce_scaled(const char* name, double scale, bool ridders) {
+  Worst w{name};
   for (uint64_t seed : testing::gradcheck_seeds()) {
     std::vector<double> v = rand_leaf({3, 5}, seed).to_vector();
-    for (double& e : v) e *= 8.0;
+    for (double& e : v) e *= scale;
     Tensor t = prob_target({3, 5}, 1, seed, true);
     testing::GradcheckOptions opt;
-    opt.ridders = true;
-    w.check(gradcheck1("cross_entropy_soft(ridders)",
-                       [t](const std::vector<Tensor>& in) { return cross_entropy_soft(in[0], t, 1, Reduction::none); },
+    opt.ridders = ridders;
+    w.check(gradcheck1(name, [t](const std::vector<Tensor>& in) { return cross_entropy_soft(in[0], t, 1, Reduction::none); },
                        {Tensor::from_vector(v, {3, 5}, DType::f64)}, seed, opt));
   }
 }
+
+TEST(Gradcheck, cross_entropy_soft_large_logits) { check_ce_scaled("cross_entropy_soft(large)", 8.0, false); }
+TEST(Gradcheck, cross_entropy_soft_ridders) { check_ce_scaled("cross_entropy_soft(ridders)", 3.0, true); }
 
 // ---- errors ----------------------------------------------------------------
 

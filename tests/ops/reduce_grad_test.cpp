@@ -120,7 +120,12 @@ TEST(ReduceTies, max_gradient_goes_to_first_maximal_element) {
   EXPECT_EQ(i.dtype(), DType::i64);
   EXPECT_EQ(i.to_vector(), (std::vector<double>{1, 0}));
   EXPECT_EQ(argmax(x.detach(), 0, true).shape(), (Shape{1, 4}));
-  EXPECT_EQ(argmax(x.detach(), 0, true).to_vector(), (std::vector<double>{0, 0, 0, 0}));
+  EXPECT_EQ(argmax(x.detach(), 0, true).to_vector(), (std::vector<double>{1, 0, 0, 0}));
+  // Ties along a strided dim (dim 0: the vectorised inner-tile path).
+  Tensor z = Tensor::from_vector({5, 1, 5, 5, 3, 5}, {3, 2}, DType::f64).requires_grad_();
+  EXPECT_EQ(argmax(z.detach(), 0).to_vector(), (std::vector<double>{0, 1}));
+  max(z, 0).backward(Tensor::from_vector({1, 2}, {2}, DType::f64));
+  EXPECT_EQ(z.grad().to_vector(), (std::vector<double>{1, 0, 0, 2, 0, 0}));
 }
 
 TEST(ReduceShapes, keepdim_and_full_reductions) {

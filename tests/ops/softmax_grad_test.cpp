@@ -59,8 +59,16 @@ TEST(Gradcheck, softmax) { check_softmax("softmax", softmax, 2.0, false); }
 TEST(Gradcheck, log_softmax) { check_softmax("log_softmax", log_softmax, 2.0, false); }
 
 // Large logits (std 8): outputs near one-hot, the ill-conditioned regime.
-TEST(Gradcheck, softmax_ridders) { check_softmax("softmax(ridders)", softmax, 8.0, true); }
-TEST(Gradcheck, log_softmax_ridders) { check_softmax("log_softmax(ridders)", log_softmax, 8.0, true); }
+TEST(Gradcheck, softmax_large_logits) { check_softmax("softmax(large)", softmax, 8.0, false); }
+TEST(Gradcheck, log_softmax_large_logits) { check_softmax("log_softmax(large)", log_softmax, 8.0, false); }
+
+// Second probe with Ridders (R14). Logits of std 3, not 8: Ceres starts
+// Ridders at a step of 1e-2 * |x|, and at |x| ~ 20 (step 0.2, against a
+// curvature scale of ~1) its extrapolation stops early: for seed 7 it gave
+// 8.87e-4 for an entry whose exact value 1 - p = 1.19690e-3 (torch's
+// jacobian and our central differences agree).
+TEST(Gradcheck, softmax_ridders) { check_softmax("softmax(ridders)", softmax, 3.0, true); }
+TEST(Gradcheck, log_softmax_ridders) { check_softmax("log_softmax(ridders)", log_softmax, 3.0, true); }
 
 // Along a dim of a permuted view (non-contiguous input), and the DFL layout
 // (B, 4, 16, A) -> transpose -> softmax over the 16 bins.

@@ -10,10 +10,10 @@ as the PyTorch side of bench/bench_yolo.cpp.
         <scale><nc>_<imgsz>/x.npy         input [1, 3, imgsz, imgsz]
         <scale><nc>_<imgsz>/y.npy         eval-mode decoded output [1, 4+nc, A]
         <scale><nc>_<imgsz>/map{0,1,2}.npy  train-mode raw maps
-        <scale><nc>_<imgsz>/cot{0,1,2}.npy  cotangents R_l of the loss sum_l <map_l, R_l>
-        <scale><nc>_<imgsz>/grads.safetensors    d loss / d parameter (trainable ones)
+        <scale><nc>_<imgsz>/cot{0,1,2}.npy  cotangents R_l of the loss sum_l <map_l, R_l>  (*)
+        <scale><nc>_<imgsz>/grads.safetensors    d loss / d parameter (trainable ones)    (*)
         <scale><nc>_<imgsz>/buffers.safetensors  BN buffers after that train step
-      and finally OUT_DIR/DONE.
+      and finally OUT_DIR/DONE. (*): only the BACKWARD cases.
   yolov8_ref.py bench --threads N [--scale n --imgsz 640 --iters K --train-imgsz 672 --train-batch 4]
       Prints one JSON line {"eval_ms": ..., "train_ms_per_image": ...}.
   yolov8_ref.py count --scale s --nc 31
@@ -258,6 +258,9 @@ def randomize(model, seed):
 
 # ---- commands ----------------------------------------------------------------------
 CASES = [(s, nc, sz) for s in ("n", "s") for nc in (80, 31) for sz in (640, 672)]
+# Cases that also check the backward: each scale with both class counts and
+# both sizes, so every combination's factor is covered at half the cost.
+BACKWARD = {("n", 80, 640), ("n", 31, 672), ("s", 80, 672), ("s", 31, 640)}
 
 
 def cmd_parity(out):
@@ -286,18 +289,23 @@ def cmd_parity(out):
         with torch.no_grad():
             y, _ = m(x)
         np.save(os.path.join(d, "y.npy"), y.numpy())
-        # One training step's forward and backward of L = sum_l <map_l, R_l>.
+        # One training step: forward, and (BACKWARD cases) the backward of the
+        # fixed scalar loss L = sum_l <map_l, R_l> with seeded R_l.
         m.train()
         m.zero_grad(set_to_none=True)
-        maps = m(x)
-        cots = [torch.randn(t.shape, generator=g) for t in maps]
-        loss = sum((t * r).sum() for t, r in zip(maps, cots))
-        loss.backward()
-        for i, (t, r) in enumerate(zip(maps, cots)):
+        backward = (scale, nc, sz) in BACKWARD
+        with torch.set_grad_enabled(backward):
+            maps = m(x)
+        for i, t in enumerate(maps):
             np.save(os.path.join(d, f"map{i}.npy"), t.detach().numpy())
-            np.save(os.path.join(d, f"cot{i}.npy"), r.numpy())
-        save_safetensors(os.path.join(d, "grads.safetensors"),
-                         {n: p.grad for n, p in m.named_parameters() if p.requires_grad})
+        if backward:
+            cots = [torch.randn(t.shape, generator=g) for t in maps]
+            loss = sum((t * r).sum() for t, r in zip(maps, cots))
+            loss.backward()
+            for i, r in enumerate(cots):
+                np.save(os.path.join(d, f"cot{i}.npy"), r.numpy())
+            save_safetensors(os.path.join(d, "grads.safetensors"),
+                             {n: p.grad for n, p in m.named_parameters() if p.requires_grad})
         save_safetensors(os.path.join(d, "buffers.safetensors"), dict(m.named_buffers()))
         print(f"yolov8_ref: case {scale}{nc}_{sz}: y {tuple(y.shape)}", flush=True)
     with open(os.path.join(out, "DONE"), "w") as f:

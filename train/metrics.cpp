@@ -1,0 +1,203 @@
+#include "train/metrics.h"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+namespace auxft::train {
+namespace {
+
+// numpy.interp: piecewise-linear through (xp, fp), xp ascending; clamped
+// to fp's ends (or to left/right when given) outside.
+double interp(double x, const std::vector<double>& xp, const std::vector<double>& fp, double left, double right) {
+  if (xp.empty()) return 0.0;
+  if (x < xp.front()) return left;
+  if (x > xp.back()) return right;
+  auto it = std::upper_bound(xp.begin(), xp.end(), x);
+  if (it == xp.end()) return fp.back();
+  const size_t j = static_cast<size_t>(it - xp.begin());
+  if (j == 0) return fp.front();
+  const double x0 = xp[j - 1], x1 = xp[j];
+  if (x1 == x0) return fp[j];
+  return fp[j - 1] + (fp[j] - fp[j - 1]) * (x - x0) / (x1 - x0);
+}
+
+}  // namespace
+
+const std::array<float, kIouThresholds>& iou_thresholds() {
+  static const std::array<float, kIouThresholds> t = [] {
+    std::array<float, kIouThresholds> a{};
+    for (int i = 0; i < kIouThresholds; ++i) a[i] = static_cast<float>(0.5 + 0.05 * i);
+    return a;
+  }();
+  return t;
+}
+
+double box_iou(const BoxXyxy& a, const BoxXyxy& b) {
+  const double iw = std::max(0.0, std::min(a.x2, b.x2) - std::max(a.x1, b.x1));
+  const double ih = std::max(0.0, std::min(a.y2, b.y2) - std::max(a.y1, b.y1));
+  const double inter = iw * ih;
+  const double area_a = (a.x2 - a.x1) * (a.y2 - a.y1), area_b = (b.x2 - b.x1) * (b.y2 - b.y1);
+  return inter / (area_a + area_b - inter + 1e-7);
+}
+
+std::vector<std::array<bool, kIouThresholds>> match_predictions(const std::vector<Prediction>& preds,
+                                                                 const std::vector<Label>& labels) {
+  std::vector<std::array<bool, kIouThresholds>> tp(preds.size());
+  for (auto& row : tp) row.fill(false);
+  if (preds.empty() || labels.empty()) return tp;
+  // IoU [labels x detections], zero where classes differ.
+  std::vector<double> iou(labels.size() * preds.size(), 0.0);
+  for (size_t l = 0; l < labels.size(); ++l)
+    for (size_t d = 0; d < preds.size(); ++d)
+      if (labels[l].cls == preds[d].cls) iou[l * preds.size() + d] = box_iou(labels[l].box, preds[d].box);
+  for (int t = 0; t < kIouThresholds; ++t) {
+    const double tau = iou_thresholds()[t];
+    struct Pair { size_t label, det; double iou; };
+    std::vector<Pair> pairs;
+    for (size_t l = 0; l < labels.size(); ++l)
+      for (size_t d = 0; d < preds.size(); ++d)
+        if (iou[l * preds.size() + d] >= tau) pairs.push_back({l, d, iou[l * preds.size() + d]});
+    if (pairs.empty()) continue;
+    // Descending IoU (stable: equal IoUs keep (label, det) order, as np.argsort on distinct values).
+    std::stable_sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.iou > b.iou; });
+    // First pair per detection (its best label), then ordered by detection index.
+    std::vector<Pair> per_det;
+    std::vector<bool> det_seen(preds.size(), false);
+    for (const Pair& p : pairs)
+      if (!det_seen[p.det]) {
+        det_seen[p.det] = true;
+        per_det.push_back(p);
+      }
+    std::sort(per_det.begin(), per_det.end(), [](const Pair& a, const Pair& b) { return a.det < b.det; });
+    // First pair per label: its lowest-index detection.
+    std::vector<bool> label_seen(labels.size(), false);
+    for (const Pair& p : per_det)
+      if (!label_seen[p.label]) {
+        label_seen[p.label] = true;
+        tp[p.det][t] = true;
+      }
+  }
+  return tp;
+}
+
+void DetectionMetrics::add_image(const std::vector<Prediction>& preds, const std::vector<Label>& labels) {
+  ++images_;
+  for (const Label& l : labels) target_cls_.push_back(l.cls);
+  if (preds.empty()) return;
+  auto tp = match_predictions(preds, labels);
+  for (size_t i = 0; i < preds.size(); ++i) {
+    tp_.push_back(tp[i]);
+    conf_.push_back(preds[i].conf);
+    pred_cls_.push_back(preds[i].cls);
+  }
+}
+
+ApResult DetectionMetrics::compute() const { return ap_per_class(tp_, conf_, pred_cls_, target_cls_); }
+
+double compute_ap(const std::vector<double>& recall, const std::vector<double>& precision) {
+  std::vector<double> mrec{0.0}, mpre{1.0};
+  mrec.insert(mrec.end(), recall.begin(), recall.end());
+  mpre.insert(mpre.end(), precision.begin(), precision.end());
+  mrec.push_back(1.0);
+  mpre.push_back(0.0);
+  // Precision envelope: running maximum from the right.
+  for (size_t i = mpre.size() - 1; i > 0; --i) mpre[i - 1] = std::max(mpre[i - 1], mpre[i]);
+  // np.trapz(np.interp(x, mrec, mpre), x) over x = linspace(0, 1, 101).
+  double ap = 0.0, prev = 0.0;
+  for (int i = 0; i <= 100; ++i) {
+    const double x = i / 100.0;
+    const double y = interp(x, mrec, mpre, mpre.front(), mpre.back());
+    if (i > 0) ap += 0.5 * (y + prev) * 0.01;
+    prev = y;
+  }
+  return ap;
+}
+
+ApResult ap_per_class(const std::vector<std::array<bool, kIouThresholds>>& tp, const std::vector<double>& conf,
+                      const std::vector<int64_t>& pred_cls, const std::vector<int64_t>& target_cls) {
+  ApResult res;
+  std::vector<size_t> order(conf.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return conf[a] > conf[b]; });
+  res.classes = target_cls;
+  std::sort(res.classes.begin(), res.classes.end());
+  res.classes.erase(std::unique(res.classes.begin(), res.classes.end()), res.classes.end());
+  const size_t nc = res.classes.size();
+  if (nc == 0) return res;
+  // Curves on a 1000-point confidence grid, for P / R at the best F1.
+  constexpr int kGrid = 1000;
+  std::vector<std::vector<double>> p_curve(nc, std::vector<double>(kGrid, 0.0)), r_curve = p_curve;
+  res.ap.assign(nc, {});
+  for (size_t ci = 0; ci < nc; ++ci) {
+    const int64_t c = res.classes[ci];
+    const double n_l = static_cast<double>(std::count(target_cls.begin(), target_cls.end(), c));
+    std::vector<size_t> idx;
+    for (size_t k : order)
+      if (pred_cls[k] == c) idx.push_back(k);
+    res.ap[ci].fill(0.0);
+    if (idx.empty() || n_l == 0) continue;
+    std::vector<double> confs;
+    for (size_t k : idx) confs.push_back(conf[k]);
+    for (int t = 0; t < kIouThresholds; ++t) {
+      std::vector<double> recall, precision;
+      double tpc = 0, fpc = 0;
+      for (size_t k : idx) {
+        if (tp[k][t]) tpc += 1; else fpc += 1;
+        recall.push_back(tpc / (n_l + 1e-16));
+        precision.push_back(tpc / (tpc + fpc));
+      }
+      res.ap[ci][t] = compute_ap(recall, precision);
+      if (t == 0) {
+        // np.interp(-px, -conf, curve, left=...): conf is descending, so -conf ascends.
+        std::vector<double> neg_conf;
+        for (double v : confs) neg_conf.push_back(-v);
+        for (int g = 0; g < kGrid; ++g) {
+          const double px = g / static_cast<double>(kGrid - 1);
+          r_curve[ci][g] = interp(-px, neg_conf, recall, 0.0, recall.back());
+          p_curve[ci][g] = interp(-px, neg_conf, precision, 1.0, precision.back());
+        }
+      }
+    }
+  }
+  // Mean F1 over classes, smoothed with a 101-tap box filter (edges padded), argmax.
+  std::vector<double> f1_mean(kGrid, 0.0);
+  for (size_t ci = 0; ci < nc; ++ci)
+    for (int g = 0; g < kGrid; ++g) {
+      const double p = p_curve[ci][g], r = r_curve[ci][g];
+      f1_mean[g] += 2 * p * r / (p + r + 1e-16) / static_cast<double>(nc);
+    }
+  const int nf = static_cast<int>(std::lround(kGrid * 0.1 * 2)) / 2 + 1;  // 101
+  std::vector<double> padded(nf / 2, f1_mean.front());
+  padded.insert(padded.end(), f1_mean.begin(), f1_mean.end());
+  padded.insert(padded.end(), nf / 2, f1_mean.back());
+  int best = 0;
+  double best_v = -1;
+  for (int g = 0; g < kGrid; ++g) {
+    double s = 0;
+    for (int k = 0; k < nf; ++k) s += padded[g + k];
+    s /= nf;
+    if (s > best_v) {
+      best_v = s;
+      best = g;
+    }
+  }
+  for (size_t ci = 0; ci < nc; ++ci) {
+    const double p = p_curve[ci][best], r = r_curve[ci][best];
+    res.precision.push_back(p);
+    res.recall.push_back(r);
+    res.f1.push_back(2 * p * r / (p + r + 1e-16));
+    res.mp += p / static_cast<double>(nc);
+    res.mr += r / static_cast<double>(nc);
+  }
+  for (size_t ci = 0; ci < nc; ++ci) {
+    res.map50 += res.ap[ci][0] / static_cast<double>(nc);
+    res.map75 += res.ap[ci][5] / static_cast<double>(nc);
+    double s = 0;
+    for (double v : res.ap[ci]) s += v;
+    res.map50_95 += s / kIouThresholds / static_cast<double>(nc);
+  }
+  return res;
+}
+
+}  // namespace auxft::train
