@@ -75,7 +75,7 @@ namespace {
 
 // One fake MID per display name, clearly not a real Knowledge Graph id.
 std::string mid_of(int cls, int display) {
-  char buf[32];
+  char buf[48];
   std::snprintf(buf, sizeof buf, "/m/auxft_synth_%d_%d", cls, display);
   return buf;
 }

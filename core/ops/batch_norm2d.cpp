@@ -125,6 +125,8 @@ void batch_norm2d_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const
   });
 }
 
+// Holds copies of the statistics, not the running buffers: those change
+// again at the next training forward, before this node's backward may run.
 struct BatchNorm2dNode : Node {
   Tensor x;  // contiguous alias of the input
   std::vector<double> mean, rstd, weight;  // weight empty when undefined (= 1)
@@ -133,9 +135,11 @@ struct BatchNorm2dNode : Node {
   void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
     const Shape& s = x.shape();
     const int64_t N = s[0], C = s[1], HW = s[2] * s[3];
+    // The engine hands contiguous cotangents; copy defensively if not.
     const Tensor g = dout[0].is_contiguous() ? dout[0] : dout[0].contiguous_copy();
     dispatch_float(name(), x.dtype(), [&](auto tag) {
       using T = decltype(tag);
+      // Undefined slots (input needs no grad) are skipped by the kernel.
       T* dx = dinp[0].defined() ? dinp[0].data<T>() : nullptr;
       T* dw = dinp[1].defined() ? dinp[1].data<T>() : nullptr;
       T* db = dinp[2].defined() ? dinp[2].data<T>() : nullptr;
@@ -149,9 +153,10 @@ struct BatchNorm2dNode : Node {
   }
 };
 
-// Values of a (C) tensor (any strides) as doubles.
+// Values of a (C) tensor (any strides) as doubles; empty when undefined.
 std::vector<double> channel_values(const Tensor& t) { return t.defined() ? t.to_vector() : std::vector<double>{}; }
 
+// A per-channel tensor must be (C) with x's dtype; undefined is allowed.
 void check_channel_tensor(const Tensor& t, const char* what, const Tensor& x) {
   if (!t.defined()) return;
   if (t.dim() != 1 || t.shape()[0] != x.shape()[1])
@@ -175,6 +180,10 @@ void update_running(const Tensor& r, const std::vector<double>& batch, double mo
 
 }  // namespace
 
+// Requires: x (N,C,H,W) floating; weight, bias, running_* (C) of x's dtype or
+// undefined; eval mode needs both running stats; training needs N*H*W > 1.
+// Ensures: a fresh contiguous output; in training mode the defined running
+// stats have been updated in place (also under NoGradGuard, as torch does).
 Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias,
                     const Tensor& running_mean, const Tensor& running_var, bool training,
                     double momentum, double eps) {
@@ -186,6 +195,7 @@ Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias
   if (!(eps >= 0.0)) shape_error(kOp, "eps must be >= 0, got " + std::to_string(eps));
   const Shape& s = x_in.shape();
   const int64_t N = s[0], C = s[1], HW = s[2] * s[3];
+  // The unbiased running variance divides by M - 1 (torch raises here too).
   if (training && N * HW <= 1)
     shape_error(kOp, "expected more than 1 value per channel when training, got x " + shape_str(s));
   if (!training && (!running_mean.defined() || !running_var.defined()))
@@ -194,6 +204,9 @@ Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
   const Tensor w = weight.defined() && !weight.is_contiguous() ? weight.contiguous_copy() : weight;
   const Tensor b = bias.defined() && !bias.is_contiguous() ? bias.contiguous_copy() : bias;
+  // Per-channel statistics in double: from the batch (filled by the kernel)
+  // in training, from the running buffers in eval, read once here so the
+  // node keeps the values this forward used.
   std::vector<double> mean(C), var(C), rstd(C);
   if (!training) {
     mean = channel_values(running_mean);
@@ -206,6 +219,7 @@ Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias
     batch_norm2d_forward<T>(out.data<T>(), mean.data(), var.data(), rstd.data(), x.data<T>(),
                             w.defined() ? w.data<T>() : nullptr, b.defined() ? b.data<T>() : nullptr,
                             N, C, HW, training, eps);
+    // Update after normalising: the batch statistics are the ones just used.
     if (training) {
       const double unbias = static_cast<double>(N * HW) / static_cast<double>(N * HW - 1);
       std::vector<double> var_unbiased(C);
@@ -215,6 +229,7 @@ Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias
     }
   });
 
+  // Running stats are buffers, never inputs of the node.
   if (needs_grad({&x_in, &weight, &bias})) {
     auto node = record_node<BatchNorm2dNode>(OpId::BatchNorm2d, {&x_in, &weight, &bias}, out);
     node->x = x.detach();

@@ -61,6 +61,7 @@ void concat_backward(T* dx, const T* dout, int64_t outer, int64_t blk, int64_t o
   });
 }
 
+// Backward only needs where each input sits in the output.
 struct ConcatNode : Node {
   std::vector<int64_t> sizes;  // x_k.size(dim)
   int64_t outer = 1, inner = 1, total = 0;
@@ -81,6 +82,8 @@ struct ConcatNode : Node {
 
 }  // namespace
 
+// Requires: at least one tensor; all of one dtype (f32, f64 or i64) and rank
+// >= 1, equal in every dim but `dim`. Ensures: a fresh contiguous output.
 Tensor concat(const std::vector<Tensor>& xs, int64_t dim) {
   if (xs.empty()) shape_error(kOp, "needs at least one tensor");
   for (size_t k = 0; k < xs.size(); ++k)
@@ -97,6 +100,7 @@ Tensor concat(const std::vector<Tensor>& xs, int64_t dim) {
       shape_error(kOp, "input " + std::to_string(k) + " is " + dtype_name(x.dtype()) + " " +
                            shape_str(x.shape()) + " but input 0 is " + dtype_name(x0.dtype()) + " " +
                            shape_str(x0.shape()));
+    // Same rank, and equal sizes in every dim but d.
     bool match = x.dim() == rank;
     for (int64_t i = 0; match && i < rank; ++i) match = i == d || x.shape()[i] == x0.shape()[i];
     if (!match)
@@ -105,6 +109,7 @@ Tensor concat(const std::vector<Tensor>& xs, int64_t dim) {
                            std::to_string(d) + " must match");
     out_shape[d] += x.shape()[d];
   }
+  // View every tensor as a (outer, size_along_dim * inner) matrix.
   int64_t outer = 1, inner = 1;
   for (int64_t i = 0; i < d; ++i) outer *= out_shape[i];
   for (int64_t i = d + 1; i < rank; ++i) inner *= out_shape[i];
@@ -112,6 +117,7 @@ Tensor concat(const std::vector<Tensor>& xs, int64_t dim) {
   Tensor out = Tensor::empty(out_shape, x0.dtype());
   const size_t esz = dtype_size(x0.dtype());
   int64_t off = 0;
+  // Inputs are placed one after another; off is input k's column offset.
   for (const Tensor& x_in : xs) {
     const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
     const int64_t blk = x.shape()[d] * inner;
@@ -120,6 +126,7 @@ Tensor concat(const std::vector<Tensor>& xs, int64_t dim) {
     off += blk;
   }
 
+  // One node, one input edge per tensor (inputs without grad get no slot).
   if (needs_grad(xs)) {
     auto node = std::make_shared<ConcatNode>();
     std::vector<const Tensor*> inputs;

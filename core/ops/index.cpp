@@ -31,12 +31,14 @@ namespace {
 // Inner dims are cut into blocks of this many elements for the backward split.
 constexpr int64_t kInnerBlock = 256;
 
+// dispatch_float plus int64 (forward only: integer tensors carry no gradient).
 template <typename F>
 decltype(auto) dispatch_any(const char* op, DType dt, F&& f) {
   if (dt == DType::i64) return f(int64_t{});
   return dispatch_float(op, dt, std::forward<F>(f));
 }
 
+// The index as a contiguous int64 tensor, or a named error.
 Tensor contiguous_index(const char* op, const Tensor& index, const Tensor& x) {
   if (!index.defined()) shape_error(op, "index is undefined (x " + shape_str(x.shape()) + ")");
   if (index.dtype() != DType::i64)
@@ -58,6 +60,7 @@ void check_range(const char* op, const int64_t* idx, int64_t n, int64_t size, in
 // ---- index_select ------------------------------------------------------------
 // x (outer, S, inner), out (outer, L, inner), idx (L).
 
+// Whole rows of `inner` elements are copied, so any dtype works (esz bytes each).
 void index_select_forward(char* out, const char* x, const int64_t* idx, int64_t outer, int64_t S,
                           int64_t L, int64_t inner, size_t esz) {
   parallel_for(outer * L, inner, [&](int64_t lo, int64_t hi) {
@@ -75,6 +78,7 @@ void index_select_backward(T* dx, const T* dout, const int64_t* idx, int64_t out
   parallel_for(outer * nblk, L * std::min(inner, kInnerBlock), [&](int64_t lo, int64_t hi) {
     for (int64_t item = lo; item < hi; ++item) {
       const int64_t o = item / nblk, b0 = (item % nblk) * kInnerBlock, b1 = std::min(inner, b0 + kInnerBlock);
+      // j ascending: repeated indices add up in a fixed order.
       for (int64_t j = 0; j < L; ++j) {
         T* d = dx + (o * S + idx[j]) * inner;
         const T* g = dout + (o * L + j) * inner;
@@ -84,6 +88,7 @@ void index_select_backward(T* dx, const T* dout, const int64_t* idx, int64_t out
   });
 }
 
+// Saves the index and the (outer, S, L, inner) geometry.
 struct IndexSelectNode : Node {
   Tensor index;
   int64_t outer = 1, S = 0, L = 0, inner = 1;
@@ -116,7 +121,8 @@ GatherGeometry gather_geometry(const Shape& xs, const Shape& is, int64_t d) {
   for (int64_t k = d + 1; k < r; ++k) g.inner *= is[k];
   g.J = is[d];
   g.x_stride = st[d];
-  // Flat position -> offset, odometer over dims [from, to).
+  // Flat position -> offset, odometer over dims [from, to) of idx's shape,
+  // stepping with x's strides.
   auto offsets = [&](int64_t from, int64_t to, int64_t count) {
     std::vector<int64_t> off(static_cast<size_t>(count), 0);
     std::vector<int64_t> c(static_cast<size_t>(r), 0);
@@ -155,6 +161,7 @@ void gather_backward(T* dx, const T* dout, const int64_t* idx, const GatherGeome
   parallel_for(g.outer * nblk, g.J * std::min(g.inner, kInnerBlock), [&](int64_t lo, int64_t hi) {
     for (int64_t item = lo; item < hi; ++item) {
       const int64_t o = item / nblk, b0 = (item % nblk) * kInnerBlock, b1 = std::min(g.inner, b0 + kInnerBlock);
+      // j ascending, as in index_select_backward.
       for (int64_t j = 0; j < g.J; ++j) {
         const int64_t row = (o * g.J + j) * g.inner;
         for (int64_t i = b0; i < b1; ++i) dx[g.xo[o] + idx[row + i] * g.x_stride + g.xi[i]] += dout[row + i];
@@ -163,6 +170,7 @@ void gather_backward(T* dx, const T* dout, const int64_t* idx, const GatherGeome
   });
 }
 
+// Saves the index and its precomputed offset tables.
 struct GatherNode : Node {
   Tensor index;
   GatherGeometry geo;
@@ -182,15 +190,19 @@ struct GatherNode : Node {
 
 }  // namespace
 
+// Requires: x of rank >= 1; index int64, 0-D or 1-D, values in [0, x.size(dim)).
+// Ensures: a fresh contiguous tensor, x's shape with size(dim) = index.numel().
 Tensor index_select(const Tensor& x_in, int64_t dim, const Tensor& index_in) {
   constexpr const char* op = "index_select";
   if (x_in.dim() == 0) shape_error(op, "x must have at least one dim, got shape []");
   const int64_t d = wrap_dim(op, dim, x_in.dim());
   const Tensor index = contiguous_index(op, index_in, x_in);
+  // A 0-D index selects one slice and keeps the dim (size 1), as torch.
   if (index.dim() > 1)
     shape_error(op, "index must be 1-D, got " + shape_str(index.shape()) + " for x " + shape_str(x_in.shape()));
   const Shape& s = x_in.shape();
   const int64_t L = index.numel(), S = s[d];
+  // Validate every value before reading x, so a bad index never reads out of bounds.
   check_range(op, index.data<int64_t>(), L, S, d, x_in, index);
   int64_t outer = 1, inner = 1;
   for (int64_t k = 0; k < d; ++k) outer *= s[k];
@@ -204,6 +216,7 @@ Tensor index_select(const Tensor& x_in, int64_t dim, const Tensor& index_in) {
                        index.data<int64_t>(), outer, S, L, inner, dtype_size(x.dtype()));
   if (needs_grad({&x_in})) {
     auto node = record_node<IndexSelectNode>(OpId::IndexSelect, {&x_in}, out);
+    // The index is saved as is: it has no gradient and is never modified here.
     node->index = index.detach();
     node->outer = outer;
     node->S = S;
@@ -213,6 +226,8 @@ Tensor index_select(const Tensor& x_in, int64_t dim, const Tensor& index_in) {
   return out;
 }
 
+// Requires: index int64 of x's rank, index.size(k) <= x.size(k) for k != dim,
+// values in [0, x.size(dim)). Ensures: a fresh contiguous tensor of index's shape.
 Tensor gather(const Tensor& x_in, int64_t dim, const Tensor& index_in) {
   constexpr const char* op = "gather";
   if (x_in.dim() == 0) shape_error(op, "x must have at least one dim, got shape []");
@@ -220,13 +235,16 @@ Tensor gather(const Tensor& x_in, int64_t dim, const Tensor& index_in) {
   const Tensor index = contiguous_index(op, index_in, x_in);
   const Shape& xs = x_in.shape();
   const Shape& is = index.shape();
+  // torch.gather's shape rule: same rank, no larger outside dim.
   bool ok = index.dim() == x_in.dim();
   for (int64_t k = 0; ok && k < x_in.dim(); ++k) ok = k == d || is[k] <= xs[k];
   if (!ok)
     shape_error(op, "index " + shape_str(is) + " must have the rank of x " + shape_str(xs) +
                         " and no larger sizes outside dim " + std::to_string(d));
+  // Validate every value before reading x, so a bad index never reads out of bounds.
   check_range(op, index.data<int64_t>(), index.numel(), xs[d], d, x_in, index);
 
+  // The offset tables assume x contiguous (dx, the gradient buffer, is too).
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
   GatherGeometry geo = gather_geometry(xs, is, d);
   Tensor out = Tensor::empty(is, x.dtype());

@@ -1,11 +1,15 @@
 // The separable resampling kernel shared by interpolate_area / _bilinear /
 // _bicubic (interpolate_separable.h). Per (n, c) plane, with row table
-// (ri, R) and column table (ci, K):
+// (ri, R) and column table (ci, K), two 1-D passes through a scratch plane:
 //
-//   pass 1 (columns):  tmp[h, ow]  = sum_b K[ow, b] * x[h, ci(ow, b)]        tmp (H, OW)
-//   pass 2 (rows):     out[oh, ow] = sum_a R[oh, a] * tmp[ri(oh, a), ow]
+//   columns:  tmp[h, ow]  = sum_b K[ow, b] * x[h, ci(ow, b)]         (a gather)
+//   rows:     out[oh, ow] = sum_a R[oh, a] * tmp[ri(oh, a), ow]      (row axpys)
 //
-// VJP (the exact adjoint, the same passes transposed, in reverse order):
+// either in this order (tmp (H, OW), when H <= OH) or rows first (tmp (OH, W)),
+// whichever runs the gather over fewer rows. Same value up to rounding.
+//
+// VJP (the exact adjoint: the same passes transposed, in reverse order), e.g.
+// for columns first:
 //   dtmp[ri(oh, a), ow] += R[oh, a] * dout[oh, ow]
 //   x: dinp[h, ci(ow, b)] += K[ow, b] * dtmp[h, ow]
 //
@@ -24,7 +28,9 @@
 namespace auxft::interp {
 namespace {
 
-// The table with its weights in the kernel's scalar type.
+// The table with its weights in the kernel's scalar type. The weights are
+// computed in double and rounded once, so float32 results carry no error
+// from the source coordinates (torch's float path does; see the .md).
 template <typename T>
 struct Taps {
   const int64_t* index;
@@ -113,6 +119,7 @@ void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_
   const int64_t cost = cfirst ? H * OW * cols.taps + OH * OW * rows.taps
                               : OH * W * rows.taps + OH * OW * cols.taps;
   parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
+    // One scratch plane per thread block, reused for all of its planes.
     std::vector<T> tmp(static_cast<size_t>(cfirst ? H * OW : OH * W));
     for (int64_t p = p0; p < p1; ++p) {
       const T* xp = x + p * H * W;
@@ -143,6 +150,8 @@ void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& 
     for (int64_t p = p0; p < p1; ++p) {
       const T* gp = dout + p * OH * OW;
       T* dp = dinp + p * H * W;
+      // The first adjoint pass scatters (+=) into dtmp, so it starts at zero;
+      // the second adds into dinp, which already holds earlier gradients.
       std::fill(dtmp.begin(), dtmp.end(), T(0));
       if (cfirst) {
         rows_adjoint(dtmp.data(), gp, rows, OH, OW);  // dtmp (H, OW)
@@ -163,6 +172,7 @@ struct ResampleNode : Node {
     if (!dinp[0].defined()) return;
     dispatch_float(name(), dout[0].dtype(), [&](auto tag) {
       using T = decltype(tag);
+      // The engine passes contiguous cotangents; the copy is only a guard.
       const Tensor g = dout[0].is_contiguous() ? dout[0] : dout[0].contiguous_copy();
       resample_backward<T>(dinp[0].data<T>(), g.data<T>(), planes, rows, cols);
     });
@@ -202,6 +212,7 @@ void check_interpolate_args(const char* op, const Tensor& x, std::array<int64_t,
 }
 
 Tensor resample_separable(OpId id, const Tensor& x_in, AxisTable rows, AxisTable cols) {
+  // Kernels address planes as dense (H, W) blocks: materialise views first.
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
   const int64_t N = x.size(0), C = x.size(1);
   Tensor out = Tensor::empty({N, C, rows.out, cols.out}, x.dtype());
@@ -210,6 +221,7 @@ Tensor resample_separable(OpId id, const Tensor& x_in, AxisTable rows, AxisTable
     resample_forward<T>(out.data<T>(), x.data<T>(), N * C, rows, cols);
   });
   if (needs_grad({&x_in})) {
+    // The node keeps the tables (a few KB), not x: the op is linear in x.
     auto node = record_node<ResampleNode>(id, {&x_in}, out);
     node->rows = std::move(rows);
     node->cols = std::move(cols);

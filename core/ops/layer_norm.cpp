@@ -45,6 +45,7 @@ void layer_norm_forward(T* out, double* mean, double* rstd, const T* x, const T*
         const double c = static_cast<double>(p[d]) - m;
         v += c * c;
       }
+      // Biased variance (divide by D), as torch's layer_norm.
       const double rs = 1.0 / std::sqrt(v / static_cast<double>(D) + eps);
       mean[r] = m;
       rstd[r] = rs;
@@ -67,6 +68,7 @@ void layer_norm_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const d
       for (int64_t r = lo; r < hi; ++r) {
         const T* g = dout + r * D;
         const T* p = x + r * D;
+        // First pass: the two row sums; second pass: dx (xhat recomputed, not stored).
         double s1 = 0.0, s2 = 0.0;  // sum(gw), sum(gw * xhat)
         for (int64_t d = 0; d < D; ++d) {
           const double gw = static_cast<double>(g[d]) * (w ? w[d] : 1.0);
@@ -84,7 +86,9 @@ void layer_norm_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const d
     });
   }
   if (!dw && !db) return;
-  // Column blocks [lo, hi) of D; each thread walks all rows for its block.
+  // Column blocks [lo, hi) of D; each thread walks all rows for its block, so
+  // column d is always summed over r = 0, 1, ... whatever the thread count.
+  // Row-major reads of a contiguous block per row keep this cache-friendly.
   parallel_for(D, 3 * R, [&](int64_t lo, int64_t hi) {
     std::vector<double> aw(static_cast<size_t>(hi - lo), 0.0), ab(static_cast<size_t>(hi - lo), 0.0);
     for (int64_t r = 0; r < R; ++r) {
@@ -102,6 +106,8 @@ void layer_norm_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const d
   });
 }
 
+// Saved statistics are doubles even for float x: they cost R values and keep
+// the backward's xhat as accurate as the forward's.
 struct LayerNormNode : Node {
   Tensor x;  // contiguous alias of the input
   std::vector<double> mean, rstd, weight;  // weight empty when undefined (= 1)
@@ -109,6 +115,7 @@ struct LayerNormNode : Node {
   void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
     const int64_t D = x.shape().back(), R = x.numel() / D;
     const Tensor g = dout[0].is_contiguous() ? dout[0] : dout[0].contiguous_copy();
+    // Undefined dinp slots (inputs needing no grad) are passed as null.
     dispatch_float(name(), x.dtype(), [&](auto tag) {
       using T = decltype(tag);
       layer_norm_backward<T>(dinp[0].defined() ? dinp[0].data<T>() : nullptr,
@@ -123,6 +130,7 @@ struct LayerNormNode : Node {
   }
 };
 
+// weight / bias must be (D) with x's dtype; undefined is allowed.
 void check_param(const Tensor& t, const char* what, const Tensor& x) {
   if (!t.defined()) return;
   if (t.dim() != 1 || t.shape()[0] != x.shape().back())
@@ -135,7 +143,10 @@ void check_param(const Tensor& t, const char* what, const Tensor& x) {
 
 }  // namespace
 
+// Requires: x (..., D) floating with D > 0; weight, bias (D) of x's dtype or
+// undefined; eps >= 0. Ensures: a fresh contiguous output of x's shape.
 Tensor layer_norm(const Tensor& x_in, const Tensor& weight, const Tensor& bias, double eps) {
+  // D = 0 would divide by zero in the mean; R = 0 (empty batch) is fine.
   if (x_in.dim() < 1 || x_in.shape().back() == 0)
     shape_error(kOp, "x needs a non-empty last dim, got " + shape_str(x_in.shape()));
   check_param(weight, "weight", x_in);
@@ -145,6 +156,7 @@ Tensor layer_norm(const Tensor& x_in, const Tensor& weight, const Tensor& bias, 
   const Tensor w = weight.defined() && !weight.is_contiguous() ? weight.contiguous_copy() : weight;
   const Tensor b = bias.defined() && !bias.is_contiguous() ? bias.contiguous_copy() : bias;
   const int64_t D = x.shape().back(), R = x.numel() / D;
+  // Row statistics, filled by the kernel and kept for backward.
   std::vector<double> mean(R), rstd(R);
   Tensor out = Tensor::empty(x.shape(), x.dtype());
   dispatch_float(kOp, x.dtype(), [&](auto tag) {
@@ -158,6 +170,7 @@ Tensor layer_norm(const Tensor& x_in, const Tensor& weight, const Tensor& bias, 
     node->x = x.detach();
     node->mean = std::move(mean);
     node->rstd = std::move(rstd);
+    // Copied: an optimizer step before backward must not change the gradient.
     node->weight = weight.defined() ? weight.to_vector() : std::vector<double>{};
   }
   return out;

@@ -14,7 +14,9 @@
 // (+-700) give finite losses; lse - x_c = (max - x_c) + log sum e^{x - max}
 // is a sum of two non-negative terms (no cancellation). Saves: the
 // (contiguous) inputs, which are aliases of the caller's tensors unless they
-// were non-contiguous, plus lse for cross_entropy_soft (one value per position).
+// were non-contiguous, plus, for cross_entropy_soft, the max and
+// log sum e^{x - max} per position (kept apart: their sum, rounded to float,
+// would lose the softmax's precision when the max is large).
 //
 // Shapes: pred/logits and target have the same shape and dtype. Reduction
 // none keeps it (cross_entropy_soft: without the class dim); mean and sum give
@@ -191,40 +193,52 @@ void for_each_tile(const ClassSplit& s, int64_t cost, F&& f) {
   });
 }
 
-// x, t (O, C, I) -> loss (O, I), lse (O, I).
+// x, t (O, C, I) -> loss (O, I); stats (2, O, I): the max over C, then log sum exp(x - max).
 template <typename T>
-void ce_soft_forward(T* loss, T* lse, const T* x, const T* t, const ClassSplit& s) {
+void ce_soft_forward(T* loss, T* stats, const T* x, const T* t, const ClassSplit& s) {
+  const int64_t P = s.outer * s.inner;
   const int64_t C = s.C, I = s.inner;
   for_each_tile(s, C * std::min(kTile, I) * 16, [&](int64_t o, int64_t i0, int64_t w) {
     const T* xb = x + o * C * I + i0;
     const T* tb = t + o * C * I + i0;
     T m[kTile];
-    double se[kTile], acc[kTile];
+    int64_t arg[kTile];
+    double lr[kTile], acc[kTile];  // lr: log sum_c exp(x_c - m)
     for (int64_t k = 0; k < w; ++k) {
-      m[k] = -std::numeric_limits<T>::infinity();
-      se[k] = 0.0;
+      m[k] = xb[k];
+      arg[k] = 0;
+      lr[k] = 0.0;
       acc[k] = 0.0;
     }
-    for (int64_t c = 0; c < C; ++c)
-      for (int64_t k = 0; k < w; ++k) m[k] = std::max(m[k], xb[c * I + k]);
-    for (int64_t c = 0; c < C; ++c)
-      for (int64_t k = 0; k < w; ++k) se[k] += std::exp(static_cast<double>(xb[c * I + k] - m[k]));
-    for (int64_t k = 0; k < w; ++k) se[k] = std::log(se[k]);  // now log sum exp(x - m)
+    for (int64_t c = 1; c < C; ++c)
+      for (int64_t k = 0; k < w; ++k)
+        if (xb[c * I + k] > m[k]) {
+          m[k] = xb[c * I + k];
+          arg[k] = c;
+        }
+    // sum = 1 + (the terms but the max's): log1p keeps confident rows precise.
     for (int64_t c = 0; c < C; ++c)
       for (int64_t k = 0; k < w; ++k)
-        acc[k] += static_cast<double>(tb[c * I + k]) * (static_cast<double>(m[k] - xb[c * I + k]) + se[k]);
+        lr[k] += c == arg[k] ? 0.0 : std::exp(static_cast<double>(xb[c * I + k] - m[k]));
+    for (int64_t k = 0; k < w; ++k) lr[k] = std::log1p(lr[k]);
+    for (int64_t c = 0; c < C; ++c)
+      for (int64_t k = 0; k < w; ++k)
+        acc[k] += static_cast<double>(tb[c * I + k]) * (static_cast<double>(m[k] - xb[c * I + k]) + lr[k]);
     for (int64_t k = 0; k < w; ++k) {
       loss[o * I + i0 + k] = static_cast<T>(acc[k]);
-      lse[o * I + i0 + k] = static_cast<T>(static_cast<double>(m[k]) + se[k]);
+      stats[o * I + i0 + k] = m[k];
+      stats[P + o * I + i0 + k] = static_cast<T>(lr[k]);
     }
   });
 }
 
-// dx (O, C, I) += gpos * (exp(x - lse) * sum_c t - t), gpos = g[o, i] (none)
+// dx (O, C, I) += gpos * (softmax * sum_c t - t), softmax = exp((x - max) - logsum),
+// gpos = g[o, i] (none)
 // or g[0] * scale (mean/sum).
 template <typename T>
-void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x, const T* t, const T* lse,
+void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x, const T* t, const T* stats,
                       const ClassSplit& s) {
+  const int64_t P = s.outer * s.inner;
   const int64_t C = s.C, I = s.inner;
   const T g0 = per_pos ? T(0) : static_cast<T>(static_cast<double>(g[0]) * scale);
   for_each_tile(s, C * std::min(kTile, I) * 12, [&](int64_t o, int64_t i0, int64_t w) {
@@ -239,7 +253,8 @@ void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x,
     for (int64_t c = 0; c < C; ++c)
       for (int64_t k = 0; k < w; ++k) {
         const int64_t j = base + c * I + k;
-        dx[j] += gp[k] * (std::exp(x[j] - lse[o * I + i0 + k]) * ts[k] - t[j]);
+        const int64_t q = o * I + i0 + k;
+        dx[j] += gp[k] * (std::exp((x[j] - stats[q]) - stats[P + q]) * ts[k] - t[j]);
       }
   });
 }
@@ -247,7 +262,7 @@ void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x,
 struct CrossEntropySoftNode : Node {
   ClassSplit split;
   Reduction red = Reduction::mean;
-  Tensor logits, target, lse;
+  Tensor logits, target, stats;  // stats: (2, positions), see ce_soft_forward
 
   void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
     if (!dinp[0].defined()) return;
@@ -256,10 +271,10 @@ struct CrossEntropySoftNode : Node {
       using T = decltype(tag);
       ce_soft_backward<T>(dinp[0].data<T>(), dout[0].data<T>(), red == Reduction::none,
                           red == Reduction::mean ? 1.0 / positions : 1.0, logits.data<T>(), target.data<T>(),
-                          lse.data<T>(), split);
+                          stats.data<T>(), split);
     });
   }
-  void release_saved() override { logits = Tensor(); target = Tensor(); lse = Tensor(); }
+  void release_saved() override { logits = Tensor(); target = Tensor(); stats = Tensor(); }
 };
 
 }  // namespace
@@ -296,11 +311,11 @@ Tensor cross_entropy_soft(const Tensor& logits_in, const Tensor& target_in, int6
   split.C = shape[d];
   const Tensor x = contiguous_input(logits_in), t = contiguous_input(target_in);
   Tensor per_pos = Tensor::empty(pos_shape, x.dtype());
-  Tensor lse = Tensor::empty(pos_shape, x.dtype());
+  Tensor stats = Tensor::empty({2, numel_of(pos_shape)}, x.dtype());
   Tensor out = r == Reduction::none ? per_pos : Tensor::empty({}, x.dtype());
   dispatch_float(op, x.dtype(), [&](auto tag) {
     using T = decltype(tag);
-    ce_soft_forward<T>(per_pos.data<T>(), lse.data<T>(), x.data<T>(), t.data<T>(), split);
+    ce_soft_forward<T>(per_pos.data<T>(), stats.data<T>(), x.data<T>(), t.data<T>(), split);
     if (r != Reduction::none) {
       const T* l = per_pos.data<T>();
       const int64_t n = per_pos.numel();
@@ -314,7 +329,7 @@ Tensor cross_entropy_soft(const Tensor& logits_in, const Tensor& target_in, int6
     node->red = r;
     node->logits = x.detach();
     node->target = t.detach();
-    node->lse = lse;
+    node->stats = stats;
   }
   return out;
 }

@@ -6,7 +6,9 @@
 // Subtracting the max keeps every exp in (0, 1]: no overflow for any finite
 // logits. Saves: the output y (detached). Shapes: x is viewed as
 // (outer, D, inner) with D = x.size(dim); out has x's shape (contiguous).
-// A row that is all -inf, or holds NaN, gives NaN, as torch.
+// A row that is all -inf, or holds NaN, gives NaN, as torch. The sum is
+// 1 + (the other terms), and log_softmax takes log1p of those: full relative
+// precision even for a near one-hot row's max element.
 //
 // Work is split into (outer, tile of up to kTile inner positions) tasks; the
 // loops over a tile run along the contiguous inner axis, so they vectorise
@@ -63,31 +65,41 @@ void for_each_tile(const DimSplit& s, int64_t cost_per_tile, F&& f) {
 template <typename T>
 void softmax_forward(T* y, const T* x, const DimSplit& s, bool log_out) {
   const int64_t D = s.D, I = s.inner;
+  if (D == 0) return;  // nothing to write (and no first element to start the max from)
   for_each_tile(s, D * std::min(kTile, I) * 12, [&](int64_t o, int64_t i0, int64_t w) {
     const T* xb = x + o * D * I + i0;
     T* yb = y + o * D * I + i0;
     T m[kTile];
-    double sum[kTile];
+    int64_t arg[kTile];
+    double rest[kTile];
     for (int64_t k = 0; k < w; ++k) {
-      m[k] = -std::numeric_limits<T>::infinity();
-      sum[k] = 0.0;
+      m[k] = xb[k];
+      arg[k] = 0;
+      rest[k] = 0.0;
     }
-    for (int64_t d = 0; d < D; ++d)
-      for (int64_t k = 0; k < w; ++k) m[k] = std::max(m[k], xb[d * I + k]);
+    for (int64_t d = 1; d < D; ++d)
+      for (int64_t k = 0; k < w; ++k)
+        if (xb[d * I + k] > m[k]) {
+          m[k] = xb[d * I + k];
+          arg[k] = d;
+        }
+    // sum exp(x - m) = 1 + rest, rest over all but the (first) max element:
+    // log1p(rest) keeps full relative precision for near one-hot rows, where
+    // log(1 + rest) would round (log_softmax of the max ~ -rest).
     for (int64_t d = 0; d < D; ++d)
       for (int64_t k = 0; k < w; ++k) {
         const T e = std::exp(xb[d * I + k] - m[k]);
         if (!log_out) yb[d * I + k] = e;
-        sum[k] += e;
+        rest[k] += d == arg[k] ? 0.0 : static_cast<double>(e);
       }
     if (log_out) {
-      T lse[kTile];  // log of the sum, the same for the whole row
-      for (int64_t k = 0; k < w; ++k) lse[k] = static_cast<T>(std::log(sum[k]));
+      T lse[kTile];  // log sum exp(x - m), the same for the whole row
+      for (int64_t k = 0; k < w; ++k) lse[k] = static_cast<T>(std::log1p(rest[k]));
       for (int64_t d = 0; d < D; ++d)
         for (int64_t k = 0; k < w; ++k) yb[d * I + k] = (xb[d * I + k] - m[k]) - lse[k];
     } else {
       T inv[kTile];
-      for (int64_t k = 0; k < w; ++k) inv[k] = static_cast<T>(1.0 / sum[k]);
+      for (int64_t k = 0; k < w; ++k) inv[k] = static_cast<T>(1.0 / (1.0 + rest[k]));
       for (int64_t d = 0; d < D; ++d)
         for (int64_t k = 0; k < w; ++k) yb[d * I + k] *= inv[k];
     }
@@ -99,6 +111,7 @@ void softmax_forward(T* y, const T* x, const DimSplit& s, bool log_out) {
 template <typename T>
 void softmax_backward(T* dx, const T* g, const T* y, const DimSplit& s, bool log_out) {
   const int64_t D = s.D, I = s.inner;
+  if (D == 0) return;
   for_each_tile(s, D * std::min(kTile, I) * 8, [&](int64_t o, int64_t i0, int64_t w) {
     const int64_t base = o * D * I + i0;
     const T* gb = g + base;

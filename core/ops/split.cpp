@@ -66,6 +66,7 @@ void split_backward(T* dx, const T* dout, int64_t outer, int64_t blk, int64_t x_
   });
 }
 
+// Backward only needs where each piece sits in x.
 struct SplitNode : Node {
   std::vector<int64_t> sizes;
   int64_t outer = 1, inner = 1, total = 0;
@@ -88,6 +89,8 @@ struct SplitNode : Node {
 
 }  // namespace
 
+// Requires: x of rank >= 1 (f32, f64 or i64); sizes >= 0 summing to x.size(dim).
+// Ensures: one fresh contiguous tensor per size, in order.
 std::vector<Tensor> split(const Tensor& x_in, const std::vector<int64_t>& sizes, int64_t dim) {
   if (x_in.dim() == 0) shape_error(kOp, "cannot split a zero-dim tensor (shape [])");
   const int64_t d = wrap_dim(kOp, dim, x_in.dim());
@@ -116,6 +119,8 @@ std::vector<Tensor> split(const Tensor& x_in, const std::vector<int64_t>& sizes,
     outs.push_back(out);
   }
 
+  // A single node owns all outputs (output_nr k = piece k), so backward runs
+  // once, after every consumer of every piece has contributed.
   if (!outs.empty() && needs_grad({&x_in})) {
     auto node = std::make_shared<SplitNode>();
     node->sizes = sizes;

@@ -48,9 +48,14 @@ Pool2dParams pool(int64_t kh, int64_t kw, int64_t sh, int64_t sw, int64_t ph, in
   return p;
 }
 
+// distinct_leaf values span +-0.005 * numel; for big inputs they are scaled
+// down (spacing stays >= 5e-4, far above the finite-difference steps) so
+// that fast mode's absolute step (sqrt(eps) on t, Ceres' floor) is not
+// swamped by the rounding of x + t u at |x| ~ 100.
 void check_pool(ErrLog& log, const Shape& shape, const Pool2dParams& p, uint64_t seed,
                 const GradcheckOptions& opt = full_opts()) {
   Tensor x = distinct_leaf(shape, seed);
+  if (x.numel() > 1000) x = mul_scalar(x, 0.05);
   log.add(gradcheck1("max_pool2d " + shape_str(shape), [p](const std::vector<Tensor>& v) { return max_pool2d(v[0], p); },
                      {x}, seed, opt));
 }

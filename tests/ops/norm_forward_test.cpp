@@ -11,25 +11,48 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
+#include <fstream>
 #include <string>
 
+#include <unistd.h>
+
+#include "core/kernels/parallel.h"
 #include "core/npy.h"
 #include "core/ops/ops.h"
+#include "core/random.h"
 
 namespace auxft {
 namespace {
 
 class NormRef : public ::testing::Test {
  protected:
-  // Runs the reference script once for the whole suite.
+  // Runs the reference script once: ctest runs every TEST in its own process,
+  // and importing torch takes seconds, so the .npy files are cached in a
+  // directory keyed by the script's size and mtime (an edited script gets a
+  // fresh one). Each process writes into its own temporary directory and
+  // renames it into place, so concurrent ctest -j runs never read half-written files.
   static void SetUpTestSuite() {
-    dir_ = ::testing::TempDir() + "auxft_norm_ref";
+    namespace fs = std::filesystem;
+    const fs::path script = AUXFT_SOURCE_DIR "/tests/ops/ref/norm_ref.py";
+    std::error_code ec;
+    const auto stamp = fs::last_write_time(script, ec).time_since_epoch().count();
+    dir_ = ::testing::TempDir() + "auxft_norm_ref_" + std::to_string(fs::file_size(script, ec)) + "_" +
+           std::to_string(stamp);
+    if (fs::exists(dir_ + "/done", ec)) {
+      script_rc_ = 0;
+      return;
+    }
+    const std::string tmp = dir_ + ".tmp" + std::to_string(::getpid());
     // Debian's python3 has torch; a pyenv shim earlier on PATH may not.
     const char* python =
         std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") == 0 ? "/usr/bin/python3" : "python3";
-    const std::string cmd =
-        std::string(python) + " " AUXFT_SOURCE_DIR "/tests/ops/ref/norm_ref.py '" + dir_ + "'";
+    const std::string cmd = std::string(python) + " '" + script.string() + "' '" + tmp + "'";
     script_rc_ = std::system(cmd.c_str());
+    if (script_rc_ != 0) return;
+    std::ofstream(tmp + "/done") << "ok\n";
+    fs::rename(tmp, dir_, ec);
+    if (ec) dir_ = tmp;  // another process got there first: use our own copy
   }
   void SetUp() override { ASSERT_EQ(script_rc_, 0) << "reference script failed (needs torch): " << dir_; }
 
@@ -144,6 +167,65 @@ TEST(BatchNorm2dHand, eval_output_and_gradient) {
   EXPECT_EQ(x.grad().to_vector(), (std::vector<double>{1, -2, 3, 0.5}));
   EXPECT_EQ(rm.item(), 1.0);
   EXPECT_EQ(rv.item(), 4.0);
+}
+
+// Inputs big enough for parallel_for to split the work: every op's forward
+// and gradients must be bitwise the same with 1 and 2 threads (per-channel /
+// per-row / per-block order is fixed), and the scatter-add backward of gather
+// must equal a naive sequential loop. float32, the training dtype.
+std::vector<std::vector<double>> run_parallel_ops(uint64_t seed) {
+  Generator gen(seed);
+  auto leaf = [&](const Shape& s) { return Tensor::randn(s, gen).requires_grad_(); };
+  std::vector<std::vector<double>> r;
+  auto keep = [&](const Tensor& t) { r.push_back(t.to_vector()); };
+  auto back = [&](const Tensor& y) { y.backward(Tensor::randn(y.shape(), gen)); keep(y); };
+
+  Tensor x = leaf({2, 8, 64, 64}), w = leaf({8}), b = leaf({8});
+  Tensor rm = Tensor::zeros({8}), rv = Tensor::ones({8});
+  back(batch_norm2d(x, w, b, rm, rv, true, 0.03, 1e-3));
+  for (const Tensor& t : {x.grad(), w.grad(), b.grad(), rm, rv}) keep(t);
+
+  Tensor t = leaf({256, 384}), lw = leaf({384}), lb = leaf({384});
+  back(layer_norm(t, lw, lb, 1e-6));
+  for (const Tensor& g : {t.grad(), lw.grad(), lb.grad()}) keep(g);
+
+  std::vector<int64_t> sel(3000);
+  for (auto& e : sel) e = static_cast<int64_t>(gen.randint(100));
+  Tensor xs = leaf({64, 100});
+  back(index_select(xs, 1, Tensor::from_indices(sel, {3000})));
+  keep(xs.grad());
+
+  std::vector<int64_t> gi(64 * 2000);
+  for (auto& e : gi) e = static_cast<int64_t>(gen.randint(100));
+  Tensor xg = leaf({64, 100});
+  Tensor idx = Tensor::from_indices(gi, {64, 2000});
+  Tensor yg = gather(xg, 1, idx);
+  Tensor dout = Tensor::randn(yg.shape(), gen);
+  yg.backward(dout);
+  keep(xg.grad());
+  // Naive scatter-add, same per-element order (j ascending).
+  std::vector<float> naive(64 * 100, 0.0f);
+  const float* g = dout.data<float>();
+  for (int64_t o = 0; o < 64; ++o)
+    for (int64_t j = 0; j < 2000; ++j) naive[o * 100 + gi[o * 2000 + j]] += g[o * 2000 + j];
+  EXPECT_EQ(xg.grad().to_vector(), std::vector<double>(naive.begin(), naive.end()));
+
+  Tensor a = leaf({2, 40, 32, 32}), c = leaf({2, 24, 32, 32});
+  std::vector<Tensor> parts = chunk(concat({a, c}, 1), 2, 1);
+  back(mul(parts[0], parts[1]));
+  for (const Tensor& q : {a.grad(), c.grad()}) keep(q);
+  return r;
+}
+
+TEST(NormParallel, same_bits_with_one_and_two_threads) {
+  const int threads = num_threads();
+  set_num_threads(1);
+  const auto one = run_parallel_ops(7);
+  set_num_threads(2);
+  const auto two = run_parallel_ops(7);
+  set_num_threads(threads);
+  ASSERT_EQ(one.size(), two.size());
+  for (size_t i = 0; i < one.size(); ++i) EXPECT_TRUE(one[i] == two[i]) << "result " << i << " differs";
 }
 
 }  // namespace

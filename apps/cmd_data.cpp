@@ -1,0 +1,120 @@
+// `auxft data ...`: dataset tools (docs/data.md).
+//   auxft data synth --out DIR [--seed S] [--scale small|full]
+//   auxft data openimages --src OI_ROOT --out DIR [--splits train,validation,test]
+//   auxft data check --data data.yaml [--split train] [--lenient] [--verify-images]
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <sstream>
+
+#include "apps/command.h"
+#include "data/openimages.h"
+#include "data/synth.h"
+#include "data/yolo_dataset.h"
+
+namespace auxft::apps {
+namespace {
+
+std::vector<std::string> split_commas(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');)
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+void add_synth(CLI::App& data) {
+  auto opt = std::make_shared<data::SynthOptions>();
+  CLI::App* cmd = data.add_subcommand("synth", "render the synthetic benchmark (OpenImages layout + POD layout)");
+  cmd->add_option("--out", opt->out, "output folder")->required();
+  cmd->add_option("--seed", opt->seed, "random seed (same seed, same files)")->capture_default_str();
+  cmd->add_option("--scale", opt->scale, "small (seconds) or full")
+      ->check(CLI::IsMember({"small", "full"}))
+      ->capture_default_str();
+  cmd->add_option("--remap", opt->remap, "class remap table (default: data/tables/openimages_auxft31.csv)");
+  cmd->add_option("--threads", opt->threads, "worker threads (0 = all cores)")->capture_default_str();
+  cmd->add_flag("--quiet", opt->quiet, "no progress output");
+  cmd->callback([opt] {
+    const auto t0 = std::chrono::steady_clock::now();
+    const data::SynthReport r = data::generate_synth(*opt);
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    std::printf("pre-training set (OpenImages layout): %s\n", r.openimages_dir.c_str());
+    for (const auto& sp : r.splits) {
+      int64_t boxes = 0;
+      for (auto n : sp.per_class) boxes += n;
+      std::printf("  %-10s %6lld images, %7lld rows, %7lld kept boxes (%lld depictions, %lld distractors dropped)\n",
+                  sp.split.c_str(), static_cast<long long>(sp.images), static_cast<long long>(sp.rows),
+                  static_cast<long long>(boxes), static_cast<long long>(sp.depiction_rows),
+                  static_cast<long long>(sp.distractor_rows));
+    }
+    if (!r.pod_dir.empty())
+      std::printf("personalization set (POD layout): %s (%lld train, %lld val images per lighting set)\n",
+                  r.pod_dir.c_str(), static_cast<long long>(r.pod_train_images),
+                  static_cast<long long>(r.pod_val_images / 2));
+    std::printf("%lld files written in %.1f s; import with: auxft data openimages --src %s --out DIR\n",
+                static_cast<long long>(r.files_written), s, r.openimages_dir.c_str());
+  });
+}
+
+void add_openimages(CLI::App& data) {
+  auto opt = std::make_shared<data::OpenImagesOptions>();
+  auto splits = std::make_shared<std::string>();
+  auto place = std::make_shared<std::string>("auto");
+  CLI::App* cmd = data.add_subcommand("openimages", "import OpenImages boxes as the AuXFT 31-class YOLO dataset");
+  cmd->add_option("--src", opt->src, "OpenImages root (CSVs + <split>/<ImageID>.jpg)")->required();
+  cmd->add_option("--out", opt->out, "output dataset folder")->required();
+  cmd->add_option("--splits", *splits, "comma-separated: train,validation,test (default: those present)");
+  cmd->add_option("--remap", opt->remap, "class remap table (default: data/tables/openimages_auxft31.csv)");
+  cmd->add_option("--classes", opt->classes, "class-descriptions CSV (default: searched in --src)");
+  cmd->add_option("--mode", *place, "how images get in place: auto (hard link, else copy), hardlink, symlink, copy")
+      ->check(CLI::IsMember({"auto", "hardlink", "symlink", "copy"}))
+      ->capture_default_str();
+  cmd->add_flag("--lenient", opt->lenient, "skip and count malformed CSV rows instead of stopping");
+  cmd->add_flag("--quiet", opt->quiet, "no progress output");
+  cmd->callback([opt, splits, place] {
+    if (!splits->empty()) {
+      opt->splits = split_commas(*splits);
+      opt->splits_given = true;
+    }
+    opt->place = data::parse_place_mode(*place);
+    const data::OpenImagesReport r = data::import_openimages(*opt);
+    std::printf("%s", data::format_report(r).c_str());
+  });
+}
+
+void add_check(CLI::App& data) {
+  auto yaml = std::make_shared<std::string>();
+  auto split = std::make_shared<std::string>();
+  auto so = std::make_shared<data::ScanOptions>();
+  CLI::App* cmd = data.add_subcommand("check", "scan a YOLO dataset: label errors, backgrounds, per-class counts");
+  cmd->add_option("--data", *yaml, "data.yaml")->required();
+  cmd->add_option("--split", *split, "train, val or test (default: all in the yaml)");
+  cmd->add_flag("--lenient", so->labels.lenient, "count malformed label lines instead of stopping");
+  cmd->add_flag("--verify-images", so->verify_images, "check every image file (truncated/unreadable are skipped)");
+  cmd->callback([yaml, split, so] {
+    const auto y = data::DataYaml::load(*yaml);
+    for (const char* s : {"train", "val", "test"}) {
+      if ((!split->empty() && *split != s) || !y.has_split(s)) continue;
+      const auto ds = data::YoloDataset::from_yaml(y, s, *so);
+      const auto counts = ds.class_counts();
+      std::printf("%s: %s\n", s, ds.summary().c_str());
+      for (size_t c = 0; c < counts.size(); ++c)
+        if (counts[c] > 0)
+          std::printf("  %4zu %-16s %8lld\n", c, c < ds.names().size() ? ds.names()[c].c_str() : "?",
+                      static_cast<long long>(counts[c]));
+    }
+  });
+}
+
+void setup_data(CLI::App& root) {
+  CLI::App* data = root.add_subcommand("data", "datasets: synthetic benchmark, OpenImages import, checks");
+  data->require_subcommand(1);
+  add_synth(*data);
+  add_openimages(*data);
+  add_check(*data);
+}
+
+}  // namespace
+}  // namespace auxft::apps
+
+AUXFT_REGISTER_COMMAND(data, auxft::apps::setup_data);

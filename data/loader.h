@@ -1,0 +1,119 @@
+// DataLoader: batches of letterboxed images (+ boxes, + optional oracle
+// targets) from a YoloDataset, decoded on worker threads with prefetch.
+//
+// Contract:
+//  - Deterministic for (seed, epoch): the order (a seeded Fisher-Yates
+//    shuffle when shuffle is on) and every sample's augmentation (drawn from
+//    a generator keyed by seed, epoch and dataset index) do not depend on the
+//    number of workers, the prefetch depth or thread timing.
+//  - Batches come in order; batch k holds order[k*B .. (k+1)*B). With
+//    drop_last the final partial batch is left out.
+//  - An unreadable or truncated image is reported once on stderr, listed in
+//    skipped(), and left out of its batch (which is then smaller); a batch
+//    with no readable image is not returned.
+//  - The oracle hook, when given, is called (from worker threads, so it must
+//    be thread-safe) with the dataset index and sample of every image, and
+//    returns that image's target [C, h, w] for the un-augmented letterboxed
+//    image (e.g. from the oracle cache). The loader flips it with the image
+//    and stacks it into Batch::oracle [B, C, h, w] float32.
+#pragma once
+
+#include <condition_variable>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <set>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/tensor.h"
+#include "data/transforms.h"
+#include "data/yolo_dataset.h"
+
+namespace auxft::data {
+
+struct LoaderOptions {
+  int imgsz = 672;
+  int batch_size = 16;
+  bool shuffle = false;
+  bool drop_last = false;
+  uint64_t seed = 0;
+  int workers = 2;   // 0: batches are built in next() on the calling thread
+  int prefetch = 2;  // batches built ahead of the consumer
+  AugmentOptions augment;
+  std::vector<int64_t> indices;  // the samples (and base order) to use; empty = all
+};
+
+struct BatchBox {
+  int64_t batch_index = 0;  // row in Batch::images
+  int64_t cls = 0;
+  float cx = 0, cy = 0, w = 0, h = 0;  // normalised to the imgsz x imgsz canvas
+};
+
+struct ImageInfo {
+  std::string path;
+  int64_t index = 0;   // in the dataset
+  Letterbox letterbox; // sizes and padding, to map predictions back (auxft.md §6.6)
+  bool flipped = false;
+};
+
+struct Batch {
+  Tensor images;                 // [B, 3, imgsz, imgsz] float32 RGB in [0, 1]
+  std::vector<BatchBox> boxes;
+  Tensor oracle;                 // [B, C, h, w] float32, undefined without a hook
+  std::vector<ImageInfo> info;   // one per row
+  int64_t size() const { return static_cast<int64_t>(info.size()); }
+};
+
+using OracleFn = std::function<Tensor(int64_t index, const Sample& sample)>;
+
+class DataLoader {
+ public:
+  DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions opt, OracleFn oracle = {});
+  ~DataLoader();
+  DataLoader(const DataLoader&) = delete;
+  DataLoader& operator=(const DataLoader&) = delete;
+
+  int64_t images() const { return static_cast<int64_t>(base_.size()); }
+  int64_t batches_per_epoch() const;
+  // Starts (or restarts) an epoch; next() then returns its batches.
+  void start_epoch(int64_t epoch);
+  // The next batch of the current epoch; false at its end.
+  bool next(Batch& out);
+  // "path: reason" of every image left out so far.
+  std::vector<std::string> skipped() const;
+  const LoaderOptions& options() const { return opt_; }
+
+  // The epoch's sample order (deterministic for seed and epoch).
+  std::vector<int64_t> epoch_order(int64_t epoch) const;
+  // Builds one batch from the given dataset indices (what the workers run).
+  Batch build_batch(const std::vector<int64_t>& indices, int64_t epoch) const;
+
+ private:
+  void worker_loop();
+
+  std::shared_ptr<const YoloDataset> ds_;
+  LoaderOptions opt_;
+  OracleFn oracle_;
+  std::vector<int64_t> base_;
+
+  // Epoch state, guarded by mu_.
+  mutable std::mutex mu_;
+  std::condition_variable cv_;
+  uint64_t generation_ = 0;   // bumped by start_epoch; stale results are dropped
+  int64_t epoch_ = 0;
+  std::vector<int64_t> order_;
+  int64_t num_batches_ = 0, next_job_ = 0, consumed_ = 0;
+  std::map<int64_t, Batch> ready_;
+  bool started_ = false, stop_ = false;
+  std::exception_ptr error_;
+  std::vector<std::thread> workers_;
+
+  mutable std::mutex skip_mu_;
+  mutable std::set<std::string> skipped_;
+};
+
+}  // namespace auxft::data

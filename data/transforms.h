@@ -1,0 +1,62 @@
+// The per-image steps of the loader (yolov8.md §6, auxft.md §6.2), on
+// OpenCV BGR uint8 images:
+//  1. resize_long_side: long side to imgsz, new size min(ceil(w0*r), imgsz) x
+//     min(ceil(h0*r), imgsz); INTER_LINEAR when augmenting, else INTER_AREA
+//     when shrinking and INTER_LINEAR when enlarging;
+//  2. letterbox_square: centred padding to imgsz x imgsz with (114,114,114),
+//     top/left = round(d/2 - 0.1), bottom/right = round(d/2 + 0.1); no further
+//     scaling (scaleup = False, as the AuXFT loaders do);
+//  3. boxes_to_canvas: normalised image boxes -> normalised canvas boxes,
+//     shifted by the unrounded d/2 as ultralytics does;
+//  4. train augmentations that keep a cached oracle target valid: HSV jitter
+//     (the oracle was computed on the un-jittered image; colour jitter is the
+//     one change AuXFT's teacher also sees only approximately) and the
+//     horizontal flip, which must flip the oracle target too.
+// Only these two augmentations are offered: mosaic and affine warps would
+// break the correspondence with a cached oracle feature map.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <vector>
+
+#include "core/random.h"
+#include "core/tensor.h"
+#include "data/labels.h"
+
+namespace auxft::data {
+
+struct Letterbox {
+  int orig_w = 0, orig_h = 0;        // the file's size
+  int resized_w = 0, resized_h = 0;  // after resize_long_side
+  int left = 0, top = 0;             // padding (pixels) before the image
+  double pad_x = 0, pad_y = 0;       // the unrounded half paddings labels are shifted by
+  int size = 0;                      // canvas side
+};
+
+// Steps 1 + 2; returns the canvas (imgsz x imgsz) and fills lb.
+cv::Mat resize_long_side(const cv::Mat& bgr, int imgsz, bool augment);
+cv::Mat letterbox_square(const cv::Mat& resized, int imgsz, Letterbox& lb);
+// Boxes normalised to the original image -> normalised to the canvas.
+std::vector<Box> boxes_to_canvas(const std::vector<Box>& boxes, const Letterbox& lb);
+
+struct AugmentOptions {
+  bool enabled = false;
+  double fliplr = 0.5;                           // probability of a horizontal flip
+  double hsv_h = 0.015, hsv_s = 0.7, hsv_v = 0.4;  // ultralytics defaults
+};
+
+// ultralytics RandomHSV: gains g = U(-1,1)^3 * (h,s,v) + 1, then LUTs in
+// OpenCV's uint8 HSV (H' = (x*g_h) mod 180, S', V' = clip(x*g, 0, 255)).
+void hsv_jitter(cv::Mat& bgr, double hgain, double sgain, double vgain, Generator& g);
+
+// Mirrors the image, the boxes (cx -> 1 - cx on the canvas) and, when
+// defined, an oracle target [C, h, w] (its last axis), in place.
+void hflip_image(cv::Mat& bgr);
+void hflip_boxes(std::vector<Box>& boxes);
+Tensor hflip_target(const Tensor& chw);  // a flipped contiguous copy
+
+// BGR uint8 HxWx3 -> RGB float CHW in [0, 1], written to dst (3*H*W floats).
+void bgr_to_rgb_chw(const cv::Mat& bgr, float* dst);
+
+}  // namespace auxft::data

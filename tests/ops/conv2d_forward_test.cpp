@@ -1,0 +1,275 @@
+// Forward values of conv2d, max_pool2d, matmul and upsample_nearest2d:
+// hand-computed cases, torch 1.13 references (tests/ops/ref/conv_ref.py),
+// and the GEMM backend against the naive reference GEMM.
+//
+// Error measure for the torch comparisons: max_i |ours_i - torch_i| divided
+// by max_i |torch_i| over each output tensor (normwise relative error). A
+// GEMM-like sum of K terms can cancel to ~0 at some elements, so a per-
+// element relative error measures the cancellation, not the kernel.
+// Tolerances: float64 1e-12, float32 (inputs rounded to float32, compared
+// with the float64 reference) 1e-5.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <functional>
+#include <limits>
+#include <sstream>
+
+#include "core/autograd/grad_mode.h"
+#include "core/kernels/gemm.h"
+#include "core/npy.h"
+#include "core/ops/ops.h"
+#include "core/random.h"
+
+namespace auxft {
+namespace {
+
+// ---- hand-computed -------------------------------------------------------------
+
+TEST(Conv2dForward, hand_computed) {
+  // x = [[1,2,3],[4,5,6],[7,8,9]]; w0 = [[1,0],[0,-1]] (x[i][j] - x[i+1][j+1]),
+  // w1 = all ones (2x2 window sum); bias [0.5, -1].
+  Tensor x = Tensor::from_vector({1, 2, 3, 4, 5, 6, 7, 8, 9}, {1, 1, 3, 3}, DType::f64);
+  Tensor w = Tensor::from_vector({1, 0, 0, -1, 1, 1, 1, 1}, {2, 1, 2, 2}, DType::f64);
+  Tensor b = Tensor::from_vector({0.5, -1}, {2}, DType::f64);
+  EXPECT_EQ(conv2d(x, w, b).to_vector(), (std::vector<double>{-3.5, -3.5, -3.5, -3.5, 11, 15, 23, 27}));
+  // Stride 2, padding 1: windows start at (-1,-1), (-1,1), (1,-1), (1,1).
+  Conv2dParams p;
+  p.stride = {2, 2};
+  p.padding = {1, 1};
+  EXPECT_EQ(conv2d(x, w, b, p).to_vector(), (std::vector<double>{-0.5, -2.5, -6.5, -3.5, 0, 4, 10, 27}));
+  // Without bias, float32.
+  EXPECT_EQ(conv2d(x.to(DType::f32), w.to(DType::f32), Tensor(), p).to_vector(),
+            (std::vector<double>{-1, -3, -7, -4, 1, 5, 11, 28}));
+}
+
+TEST(Conv2dForward, permuted_input_equals_contiguous) {
+  Generator gen(3);
+  Tensor nhwc = Tensor::randn({2, 9, 8, 5}, gen);
+  Tensor x = permute(nhwc, {0, 3, 1, 2});
+  ASSERT_FALSE(x.is_contiguous());
+  Tensor w = Tensor::randn({6, 5, 3, 3}, gen), b = Tensor::randn({6}, gen);
+  Conv2dParams p;
+  p.padding = {1, 1};
+  EXPECT_EQ(conv2d(x, w, b, p).to_vector(), conv2d(x.contiguous_copy(), w, b, p).to_vector());
+}
+
+// ---- GEMM backend vs naive -------------------------------------------------------
+
+template <typename T>
+void check_gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, T beta, int64_t pad, double tol) {
+  Generator gen(M * 1000 + N * 10 + K);
+  // Stored shapes with padded leading dims (lda etc. > the logical width).
+  const int64_t ar = ta ? K : M, ac = ta ? M : K, br = tb ? N : K, bc = tb ? K : N;
+  const int64_t lda = ac + pad, ldb = bc + pad, ldc = N + pad;
+  std::vector<T> A(ar * lda), B(br * ldb), C0(M * ldc);
+  for (auto& v : A) v = static_cast<T>(gen.normal());
+  for (auto& v : B) v = static_cast<T>(gen.normal());
+  for (auto& v : C0) v = static_cast<T>(gen.normal());
+  std::vector<T> C = C0, R = C0;
+  if (beta == T(0)) std::fill(C.begin(), C.end(), std::numeric_limits<T>::quiet_NaN());  // must not be read
+  gemm<T>(ta, tb, M, N, K, alpha, A.data(), lda, B.data(), ldb, beta, C.data(), ldc);
+  gemm_naive<T>(ta, tb, M, N, K, alpha, A.data(), lda, B.data(), ldb, beta, R.data(), ldc);
+  double scale = 1e-300, err = 0;
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = 0; j < N; ++j) {
+      scale = std::max(scale, std::abs(static_cast<double>(R[i * ldc + j])));
+      err = std::max(err, std::abs(static_cast<double>(C[i * ldc + j]) - R[i * ldc + j]));
+    }
+  EXPECT_LE(err, tol * scale) << "ta " << ta << " tb " << tb << " M " << M << " N " << N << " K " << K
+                              << " alpha " << alpha << " beta " << beta;
+  // Padding columns of C are never touched.
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = N; j < ldc; ++j) {
+      if (beta == T(0)) ASSERT_TRUE(std::isnan(C[i * ldc + j]));
+      else ASSERT_EQ(C[i * ldc + j], C0[i * ldc + j]);
+    }
+}
+
+TEST(Gemm, matches_naive_all_transposes_odd_sizes) {
+  // Odd sizes, degenerate ones, and ones above the threading threshold
+  // (M*N*K >= 1e5: one block per thread, split along N or M).
+  const int64_t sizes[][3] = {{1, 1, 1}, {7, 13, 5}, {33, 17, 65}, {1, 50, 3}, {45, 1, 9}, {3, 4, 0},
+                              {100, 130, 70}, {257, 31, 47}, {19, 611, 23}};
+  for (bool ta : {false, true})
+    for (bool tb : {false, true})
+      for (auto& s : sizes) {
+        check_gemm<double>(ta, tb, s[0], s[1], s[2], 1.0, 0.0, 0, 1e-13);
+        check_gemm<double>(ta, tb, s[0], s[1], s[2], -0.5, 1.0, 3, 1e-13);
+        check_gemm<double>(ta, tb, s[0], s[1], s[2], 2.0, 0.25, 1, 1e-13);
+        check_gemm<float>(ta, tb, s[0], s[1], s[2], 1.0f, 0.0f, 2, 1e-5);
+        check_gemm<float>(ta, tb, s[0], s[1], s[2], 1.5f, 1.0f, 0, 1e-5);
+      }
+}
+
+// ---- torch references ------------------------------------------------------------
+
+std::string python_with_torch() {
+  // The interpreter on PATH, or Debian's (python3-torch) when a pyenv shim hides it.
+  for (const char* py : {"python3", "/usr/bin/python3"}) {
+    const std::string cmd = std::string(py) + " -c 'import torch, numpy' > /dev/null 2>&1";
+    if (std::system(cmd.c_str()) == 0) return py;
+  }
+  return "";
+}
+
+struct RefErrors {
+  double worst64 = 0, worst32 = 0;
+  int cases = 0;
+};
+
+// Normwise relative error of y against ref (see the file comment).
+double normwise_error(const Tensor& y, const Tensor& ref) {
+  const std::vector<double> a = y.to_vector(), r = ref.to_vector();
+  double scale = 0, err = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    scale = std::max(scale, std::abs(r[i]));
+    err = std::max(err, std::abs(a[i] - r[i]));
+    if (std::isnan(a[i])) err = INFINITY;
+  }
+  return scale == 0 ? err : err / scale;
+}
+
+// Runs op on the float64 inputs and on their float32 roundings.
+void compare(RefErrors& e, const std::string& name, const std::vector<Tensor>& in, const Tensor& ref,
+             const std::function<Tensor(const std::vector<Tensor>&)>& op) {
+  for (DType dt : {DType::f64, DType::f32}) {
+    std::vector<Tensor> xs;
+    for (const Tensor& t : in) xs.push_back(t.defined() ? t.to(dt) : t);
+    const Tensor y = op(xs);
+    ASSERT_EQ(y.shape(), ref.shape()) << name;
+    ASSERT_EQ(y.dtype(), dt) << name;
+    const double err = normwise_error(y, ref);
+    const double tol = dt == DType::f64 ? 1e-12 : 1e-5;
+    EXPECT_LE(err, tol) << name << " (" << dtype_name(dt) << ")";
+    double& worst = dt == DType::f64 ? e.worst64 : e.worst32;
+    worst = std::max(worst, err);
+  }
+  ++e.cases;
+}
+
+class TorchReference : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    const std::string py = python_with_torch();
+    if (py.empty()) {
+      error_ = "no python3 with torch and numpy (python3-torch) found";
+      return;
+    }
+    dir_ = ::testing::TempDir() + "/conv_ref_" + std::to_string(getpid());
+    const std::string cmd = py + " " AUXFT_SOURCE_DIR "/tests/ops/ref/conv_ref.py " + dir_;
+    if (std::system(cmd.c_str()) != 0) error_ = "reference script failed: " + cmd;
+  }
+  static void TearDownTestSuite() {
+    if (!dir_.empty()) std::system(("rm -rf " + dir_).c_str());
+  }
+  // Manifest lines of one kind, split into name and integers.
+  static std::vector<std::pair<std::string, std::vector<int64_t>>> cases(const std::string& kind) {
+    std::vector<std::pair<std::string, std::vector<int64_t>>> out;
+    std::ifstream f(dir_ + "/cases.txt");
+    std::string line;
+    while (std::getline(f, line)) {
+      std::istringstream in(line);
+      std::string k, name;
+      in >> k >> name;
+      if (k != kind) continue;
+      std::vector<int64_t> v;
+      for (int64_t x; in >> x;) v.push_back(x);
+      out.emplace_back(name, v);
+    }
+    return out;
+  }
+  static Tensor load(const std::string& name, const char* what) {
+    return load_npy(dir_ + "/" + name + "_" + what + ".npy");
+  }
+  static std::string dir_, error_;
+};
+std::string TorchReference::dir_, TorchReference::error_;
+
+TEST_F(TorchReference, conv2d) {
+  ASSERT_TRUE(error_.empty()) << error_;
+  RefErrors e;
+  for (const auto& [name, v] : cases("conv")) {
+    ASSERT_EQ(v.size(), 12u) << name;
+    Conv2dParams p;
+    p.stride = {v[7], v[8]};
+    p.padding = {v[9], v[10]};
+    const bool bias = v[11] != 0;
+    compare(e, "conv2d " + name, {load(name, "x"), load(name, "w"), bias ? load(name, "b") : Tensor()},
+            load(name, "y"), [p](const std::vector<Tensor>& t) { return conv2d(t[0], t[1], t[2], p); });
+  }
+  EXPECT_GE(e.cases, 9);
+  std::printf("[forward] conv2d: %d cases vs torch, worst normwise rel err float64 %.2e, float32 %.2e\n", e.cases,
+              e.worst64, e.worst32);
+}
+
+Pool2dParams pool_params(const std::vector<int64_t>& v) {
+  Pool2dParams p;
+  p.kernel = {v[4], v[5]};
+  p.stride = {v[6], v[7]};
+  p.padding = {v[8], v[9]};
+  return p;
+}
+
+TEST_F(TorchReference, max_pool2d) {
+  ASSERT_TRUE(error_.empty()) << error_;
+  RefErrors e;
+  for (const auto& [name, v] : cases("pool")) {
+    const Pool2dParams p = pool_params(v);
+    compare(e, "max_pool2d " + name, {load(name, "x")}, load(name, "y"),
+            [p](const std::vector<Tensor>& t) { return max_pool2d(t[0], p); });
+  }
+  EXPECT_GE(e.cases, 4);
+  std::printf("[forward] max_pool2d: %d cases vs torch, worst rel err float64 %.2e, float32 %.2e\n", e.cases,
+              e.worst64, e.worst32);
+}
+
+// Inputs full of ties: the gradient must go where torch sends it (the first
+// maximum of each window), exactly.
+TEST_F(TorchReference, max_pool2d_tie_gradient) {
+  ASSERT_TRUE(error_.empty()) << error_;
+  int n = 0;
+  for (const auto& [name, v] : cases("pooltie")) {
+    for (DType dt : {DType::f64, DType::f32}) {
+      Tensor x = load(name, "x").to(dt).requires_grad_();
+      max_pool2d(x, pool_params(v)).backward(load(name, "g").to(dt));
+      const std::vector<double> got = x.grad().to(DType::f64).to_vector(), want = load(name, "dx").to_vector();
+      ASSERT_EQ(got.size(), want.size());
+      for (size_t i = 0; i < got.size(); ++i)
+        ASSERT_NEAR(got[i], want[i], dt == DType::f64 ? 1e-12 : 1e-5) << name << " [" << i << "]";
+    }
+    ++n;
+  }
+  EXPECT_GE(n, 4);
+}
+
+TEST_F(TorchReference, matmul) {
+  ASSERT_TRUE(error_.empty()) << error_;
+  RefErrors e;
+  for (const auto& [name, v] : cases("matmul")) {
+    compare(e, "matmul " + name, {load(name, "a"), load(name, "b")}, load(name, "y"),
+            [](const std::vector<Tensor>& t) { return matmul(t[0], t[1]); });
+  }
+  EXPECT_GE(e.cases, 5);
+  std::printf("[forward] matmul: %d cases vs torch, worst normwise rel err float64 %.2e, float32 %.2e\n", e.cases,
+              e.worst64, e.worst32);
+}
+
+TEST_F(TorchReference, upsample_nearest2d) {
+  ASSERT_TRUE(error_.empty()) << error_;
+  RefErrors e;
+  for (const auto& [name, v] : cases("upsample")) {
+    const int64_t s = v[4];
+    compare(e, "upsample " + name, {load(name, "x")}, load(name, "y"),
+            [s](const std::vector<Tensor>& t) { return upsample_nearest2d(t[0], s); });
+  }
+  EXPECT_GE(e.cases, 2);
+}
+
+}  // namespace
+}  // namespace auxft

@@ -1,0 +1,91 @@
+#include "train/run_dir.h"
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+namespace auxft::train {
+
+namespace fs = std::filesystem;
+
+fs::path increment_run_dir(const fs::path& base, bool exist_ok) {
+  if (exist_ok || !fs::exists(base)) return base;
+  for (int i = 2; i < 100000; ++i) {
+    fs::path p = base.parent_path() / (base.filename().string() + std::to_string(i));
+    if (!fs::exists(p)) return p;
+  }
+  throw std::runtime_error("run dir: no free name after " + base.string());
+}
+
+void write_file_atomic(const fs::path& path, const std::string& text) {
+  if (path.has_parent_path()) fs::create_directories(path.parent_path());
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw std::runtime_error("cannot write " + tmp.string());
+    f << text;
+    f.flush();
+    if (!f) throw std::runtime_error("write failed: " + tmp.string());
+  }
+  fs::rename(tmp, path);
+}
+
+std::string format_g6(double v) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
+
+ResultsCsv::ResultsCsv(fs::path path, std::vector<std::string> columns)
+    : path_(std::move(path)), columns_(std::move(columns)) {}
+
+void ResultsCsv::load_existing() {
+  rows_.clear();
+  std::ifstream f(path_);
+  if (!f) return;
+  std::string line;
+  int64_t lineno = 0;
+  while (std::getline(f, line)) {
+    ++lineno;
+    if (lineno == 1 || line.empty()) continue;  // header
+    std::vector<double> row;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) {
+      try {
+        row.push_back(std::stod(cell));
+      } catch (const std::exception&) {
+        throw std::runtime_error(path_.string() + ":" + std::to_string(lineno) + ": not a number: '" + cell + "'");
+      }
+    }
+    if (row.size() != columns_.size())
+      throw std::runtime_error(path_.string() + ":" + std::to_string(lineno) + ": " + std::to_string(row.size()) +
+                               " values, expected " + std::to_string(columns_.size()));
+    rows_.push_back(row);
+  }
+}
+
+void ResultsCsv::truncate_after_epoch(double epoch) {
+  std::vector<std::vector<double>> kept;
+  for (auto& r : rows_)
+    if (r[0] <= epoch) kept.push_back(r);
+  rows_ = kept;
+}
+
+void ResultsCsv::append(const std::vector<double>& row) {
+  if (row.size() != columns_.size())
+    throw std::invalid_argument("results.csv: row of " + std::to_string(row.size()) + " values for " +
+                                std::to_string(columns_.size()) + " columns");
+  rows_.push_back(row);
+  std::string text;
+  for (size_t i = 0; i < columns_.size(); ++i) text += (i ? "," : "") + columns_[i];
+  text += "\n";
+  for (auto& r : rows_) {
+    for (size_t i = 0; i < r.size(); ++i) text += (i ? "," : "") + format_g6(r[i]);
+    text += "\n";
+  }
+  write_file_atomic(path_, text);
+}
+
+}  // namespace auxft::train
