@@ -1,5 +1,8 @@
 // auxft: train, detect, personalize and evaluate YOLOv8 + AuXFT models.
+#include <unistd.h>
+
 #include <algorithm>
+#include <cstdlib>
 #include <cstdio>
 #include <exception>
 
@@ -19,6 +22,14 @@ CommandRegistrar::CommandRegistrar(const char* name, CommandSetup setup) {
 }  // namespace auxft::apps
 
 int main(int argc, char** argv) {
+  // libgomp reads OMP_WAIT_POLICY when it loads, before main. Its default
+  // spins idle threads between parallel regions, which on a 2-core machine
+  // shared with the data-loader threads costs 3-5x in wall time (measured on
+  // a training step). Unless the user chose, re-run ourselves with PASSIVE.
+  if (!std::getenv("OMP_WAIT_POLICY")) {
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    execv("/proc/self/exe", argv);  // returns only on failure: then carry on as we are
+  }
   CLI::App app{"auxft: personalizable YOLOv8 detectors with auxiliary feature translation (AuXFT)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "auxft 0.1.0");

@@ -7,6 +7,7 @@
 #include <unordered_map>
 
 #include "data/csv.h"
+#include "data/image_check.h"
 #include "data/labels.h"
 #include "data/progress.h"
 #include "data/remap.h"
@@ -134,7 +135,7 @@ std::vector<PendingImage> read_split_annotations(const std::string& csv_path,
       continue;
     }
     const auto it = mid_to_id.find(row[col[1]]);
-    if (it == mid_to_id.end()) continue;  // not one of the 57 source classes
+    if (it == mid_to_id.end()) continue;  // not one of the 56 source classes
     const std::string& dep = row[col[6]];
     if (dep != "0" && dep != "1" && dep != "-1") {
       errors.report(csv_path, csv.line(), "IsDepiction is '" + dep + "' (expected 1, 0 or -1)");
@@ -203,6 +204,14 @@ void import_split(const fs::path& src, const fs::path& out, const std::string& c
       rep.missing.push_back(img.id);
       continue;
     }
+    // A truncated download would be decoded silently with grey rows: keep it out.
+    if (const std::string why = check_image_file(from.string()); !why.empty()) {
+      ++rep.corrupt_images;
+      rep.corrupt.push_back(img.id + ": " + why);
+      if (rep.corrupt_images <= opt.max_warnings && !opt.quiet)
+        std::fprintf(stderr, "\nwarning: %s: %s (image skipped)\n", from.c_str(), why.c_str());
+      continue;
+    }
     switch (place_file(from, img_dir / (img.id + ".jpg"), opt.place)) {
       case Placed::kExisting: ++rep.existing; break;
       case Placed::kLinked: ++rep.linked; break;
@@ -216,14 +225,17 @@ void import_split(const fs::path& src, const fs::path& out, const std::string& c
   }
   bar.update(static_cast<int64_t>(images.size()));
   bar.finish();
-  const fs::path missing_file = out / rep.out_split / "missing_images.txt";
-  if (!rep.missing.empty()) {
-    std::string text;
-    for (const auto& id : rep.missing) text += id + "\n";
-    write_file_atomic(missing_file, text);
-  } else {
-    std::error_code ec;
-    fs::remove(missing_file, ec);  // left by an earlier run whose images have arrived since
+  // The lists of left-out images; a stale list from an earlier run goes.
+  for (const auto& [name, list] : {std::pair{"missing_images.txt", &rep.missing}, std::pair{"corrupt_images.txt", &rep.corrupt}}) {
+    const fs::path file = out / rep.out_split / name;
+    if (!list->empty()) {
+      std::string text;
+      for (const auto& line : *list) text.append(line).append(1, '\n');
+      write_file_atomic(file, text);
+    } else {
+      std::error_code ec;
+      fs::remove(file, ec);
+    }
   }
 }
 
@@ -338,16 +350,18 @@ std::string format_report(const OpenImagesReport& r) {
   for (const auto& sp : r.splits) {
     std::snprintf(buf, sizeof buf,
                   "%s: %lld rows, %lld images, %lld boxes; dropped %lld IsDepiction, %lld duplicate, %lld bad rows; "
-                  "%lld images missing; images %lld linked, %lld copied, %lld already there; labels %lld written, "
-                  "%lld unchanged\n",
+                  "%lld images missing, %lld corrupt; images %lld linked, %lld copied, %lld already there; "
+                  "labels %lld written, %lld unchanged\n",
                   sp.out_split.c_str(), static_cast<long long>(sp.rows), static_cast<long long>(sp.images),
                   static_cast<long long>(sp.boxes), static_cast<long long>(sp.depiction_dropped),
                   static_cast<long long>(sp.duplicate_boxes), static_cast<long long>(sp.bad_rows),
-                  static_cast<long long>(sp.missing_images), static_cast<long long>(sp.linked),
+                  static_cast<long long>(sp.missing_images), static_cast<long long>(sp.corrupt_images),
+                  static_cast<long long>(sp.linked),
                   static_cast<long long>(sp.copied), static_cast<long long>(sp.existing),
                   static_cast<long long>(sp.labels_written), static_cast<long long>(sp.labels_unchanged));
     s += buf;
     if (sp.missing_images > 0) s += "  missing images listed in " + sp.out_split + "/missing_images.txt\n";
+    if (sp.corrupt_images > 0) s += "  corrupt images listed in " + sp.out_split + "/corrupt_images.txt\n";
   }
   s += "dataset: " + r.data_yaml + "\n";
   return s;

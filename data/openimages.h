@@ -15,7 +15,7 @@
 // The annotation CSV is streamed (the train file is ~2.3 GB). A malformed row
 // is an error naming file:line, or with `lenient` a warning, skipped and
 // counted. A missing image is counted, listed in out/<split>/missing_images.txt
-// and skipped. Re-running is idempotent: files already in place are not
+// and skipped; so is a truncated or undecodable one (corrupt_images.txt). Re-running is idempotent: files already in place are not
 // touched, and every write is temp file + rename.
 //
 // Inputs found under src (first match wins):
@@ -63,6 +63,8 @@ struct OpenImagesSplitReport {
   int64_t images = 0;             // images with at least one kept box, present on disk
   int64_t missing_images = 0;
   std::vector<std::string> missing;  // their ImageIDs (also written to missing_images.txt)
+  int64_t corrupt_images = 0;        // truncated/undecodable source images, skipped
+  std::vector<std::string> corrupt;  // "ImageID: reason" (also in corrupt_images.txt)
   int64_t linked = 0, copied = 0, existing = 0;       // how images got in place
   int64_t labels_written = 0, labels_unchanged = 0;
   std::vector<int64_t> per_class;  // boxes per target id

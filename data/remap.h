@@ -1,4 +1,4 @@
-// The AuXFT class remap: 57 OpenImages display names onto the 31 target
+// The AuXFT class remap: 56 OpenImages display names onto the 31 target
 // classes (ids 0..30), as the reference's OI_subset.py does. The table is a
 // CSV with columns openimages_display_name,target_class,target_id; the copy
 // the tool uses is data/tables/openimages_auxft31.csv (see find_table).

@@ -18,17 +18,11 @@
 #include <string>
 #include <vector>
 
+#include "data/seeding.h"
+
 namespace auxft::data::synth {
 
-// splitmix64 of a combined with b: independent streams per (seed, split,
-// image, ...), so every image is a pure function of its ids and images can be
-// drawn on several threads with the same result.
-inline uint64_t mix_seed(uint64_t a, uint64_t b) {
-  uint64_t z = a ^ (b + 0x9E3779B97F4A7C15ull + (a << 6) + (a >> 2));
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
+using data::mix_seed;  // data/seeding.h
 
 enum class Shape : int { kBottle, kMug, kBall, kBook, kClock, kPhone, kCone };
 

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "data/letterbox.h"
+
 namespace auxft::data {
 
 cv::Mat resize_long_side(const cv::Mat& bgr, int imgsz, bool augment) {
@@ -22,21 +24,19 @@ cv::Mat resize_long_side(const cv::Mat& bgr, int imgsz, bool augment) {
 }
 
 cv::Mat letterbox_square(const cv::Mat& resized, int imgsz, Letterbox& lb) {
+  if (resized.cols > imgsz || resized.rows > imgsz)
+    throw std::invalid_argument("letterbox_square: image larger than the canvas");
+  // nn's ultralytics LetterBox with scaleup off: the long side already equals
+  // imgsz, so this only pads (centred, 114).
+  LetterboxOptions opt;
+  opt.scaleup = false;
+  const Letterboxed out = letterbox(resized, imgsz, imgsz, opt);
   lb.resized_w = resized.cols;
   lb.resized_h = resized.rows;
   lb.size = imgsz;
-  if (resized.cols > imgsz || resized.rows > imgsz)
-    throw std::invalid_argument("letterbox_square: image larger than the canvas");
-  const double dw = (imgsz - resized.cols) / 2.0, dh = (imgsz - resized.rows) / 2.0;
-  lb.pad_x = dw, lb.pad_y = dh;
-  // Python round(d - 0.1) / round(d + 0.1) on the halved padding; the halves
-  // are multiples of 0.5, so the +-0.1 never lands on a .5 tie.
-  lb.left = static_cast<int>(std::lround(dw - 0.1));
-  lb.top = static_cast<int>(std::lround(dh - 0.1));
-  const int right = static_cast<int>(std::lround(dw + 0.1)), bottom = static_cast<int>(std::lround(dh + 0.1));
-  cv::Mat out;
-  cv::copyMakeBorder(resized, out, lb.top, bottom, lb.left, right, cv::BORDER_CONSTANT, cv::Scalar(114, 114, 114));
-  return out;
+  lb.pad_x = out.dw, lb.pad_y = out.dh;
+  lb.left = out.left, lb.top = out.top;
+  return out.image;
 }
 
 std::vector<Box> boxes_to_canvas(const std::vector<Box>& boxes, const Letterbox& lb) {
@@ -92,6 +92,7 @@ Tensor hflip_target(const Tensor& chw) {
 }
 
 void bgr_to_rgb_chw(const cv::Mat& bgr, float* dst) {
+  if (bgr.type() != CV_8UC3) throw std::invalid_argument("bgr_to_rgb_chw: expected an 8-bit 3-channel image");
   const int h = bgr.rows, w = bgr.cols;
   const int64_t plane = static_cast<int64_t>(h) * w;
   constexpr float k = 1.0f / 255.0f;

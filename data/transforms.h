@@ -5,7 +5,8 @@
 //     when shrinking and INTER_LINEAR when enlarging;
 //  2. letterbox_square: centred padding to imgsz x imgsz with (114,114,114),
 //     top/left = round(d/2 - 0.1), bottom/right = round(d/2 + 0.1); no further
-//     scaling (scaleup = False, as the AuXFT loaders do);
+//     scaling (scaleup = False, as the AuXFT loaders do). It is nn's
+//     ultralytics LetterBox (data/letterbox.h) with scaleup off;
 //  3. boxes_to_canvas: normalised image boxes -> normalised canvas boxes,
 //     shifted by the unrounded d/2 as ultralytics does;
 //  4. train augmentations that keep a cached oracle target valid: HSV jitter
@@ -34,8 +35,9 @@ struct Letterbox {
   int size = 0;                      // canvas side
 };
 
-// Steps 1 + 2; returns the canvas (imgsz x imgsz) and fills lb.
+// Step 1: the resized image (the input itself when its long side is imgsz).
 cv::Mat resize_long_side(const cv::Mat& bgr, int imgsz, bool augment);
+// Step 2: the imgsz x imgsz canvas; fills lb's resized size and padding.
 cv::Mat letterbox_square(const cv::Mat& resized, int imgsz, Letterbox& lb);
 // Boxes normalised to the original image -> normalised to the canvas.
 std::vector<Box> boxes_to_canvas(const std::vector<Box>& boxes, const Letterbox& lb);
@@ -56,7 +58,8 @@ void hflip_image(cv::Mat& bgr);
 void hflip_boxes(std::vector<Box>& boxes);
 Tensor hflip_target(const Tensor& chw);  // a flipped contiguous copy
 
-// BGR uint8 HxWx3 -> RGB float CHW in [0, 1], written to dst (3*H*W floats).
+// BGR uint8 HxWx3 -> RGB float CHW in [0, 1], written to dst (3*H*W floats):
+// image_to_tensor (data/image.h) without the allocation.
 void bgr_to_rgb_chw(const cv::Mat& bgr, float* dst);
 
 }  // namespace auxft::data

@@ -103,6 +103,7 @@ DataYaml DataYaml::load(const std::string& path) {
     if (y["path"] && !y["path"].IsNull()) {
       const fs::path p(y["path"].as<std::string>());
       d.root = (p.is_absolute() ? p : dir / p).lexically_normal();
+      if (d.root.filename().empty() && d.root.has_parent_path()) d.root = d.root.parent_path();  // "ds/." -> "ds"
     }
     for (const char* s : {"train", "val", "test"})
       if (y[s] && !y[s].IsNull()) d.splits[s] = parse_sources(path, y[s], d.root);

@@ -12,7 +12,8 @@ if(NOT AUXFT_PYTHON_EXE)
 endif()
 add_compile_definitions(AUXFT_PYTHON="${AUXFT_PYTHON_EXE}")
 
-add_library(auxft_gradcheck STATIC gradcheck/gradcheck.cpp)
+add_library(auxft_gradcheck STATIC gradcheck/gradcheck.cpp support/reference.cpp)
+target_compile_definitions(auxft_gradcheck PRIVATE AUXFT_REFERENCE_CACHE="${CMAKE_BINARY_DIR}/reference_cache")
 target_link_libraries(auxft_gradcheck PUBLIC auxft_core Ceres::ceres GTest::gtest)
 target_include_directories(auxft_gradcheck PUBLIC ${PROJECT_SOURCE_DIR})
 
@@ -20,7 +21,7 @@ target_include_directories(auxft_gradcheck PUBLIC ${PROJECT_SOURCE_DIR})
 file(GLOB GRADCHECK_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ops/*_grad_test.cpp)
 add_executable(gradcheck_tests ${GRADCHECK_SOURCES} ops/coverage_test.cpp)
 target_link_libraries(gradcheck_tests PRIVATE auxft_gradcheck GTest::gtest_main)
-gtest_discover_tests(gradcheck_tests PROPERTIES LABELS gradcheck DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(gradcheck_tests PROPERTIES LABELS gradcheck ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 
 # Forward-value tests of ops against independent references, and core tests.
 file(GLOB OPS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/ops/*_forward_test.cpp
@@ -33,7 +34,7 @@ if(OpenCV_FOUND)
   target_include_directories(core_tests PRIVATE ${OpenCV_INCLUDE_DIRS})
   target_compile_definitions(core_tests PRIVATE AUXFT_HAVE_OPENCV=1)
 endif()
-gtest_discover_tests(core_tests PROPERTIES LABELS core DISCOVERY_TIMEOUT 60)
+gtest_discover_tests(core_tests PROPERTIES LABELS core ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 
 # Tests of the other libraries live in tests/<lib>/ with their own CMakeLists.
 foreach(dir nn data train export personalize)

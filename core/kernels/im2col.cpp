@@ -58,6 +58,10 @@ void im2col(const T* x, const ConvGeom& g, int64_t c0, int64_t c1, int64_t p0, i
           T* d = dst + (a - ow0);
           if (g.SW == 1) {
             std::memcpy(d, src, static_cast<size_t>(b - a) * sizeof(T));
+          } else if (g.SW == 2) {
+            // A compile-time stride vectorises (load two vectors, permute);
+            // a runtime one stays scalar, 4-5x slower on the stride-2 convs.
+            for (int64_t i = 0; i < b - a; ++i) d[i] = src[2 * i];
           } else {
             const int64_t s = g.SW;
             for (int64_t i = 0; i < b - a; ++i) d[i] = src[i * s];
@@ -90,6 +94,8 @@ void col2im(const T* col, const ConvGeom& g, int64_t c0, int64_t c1, int64_t p0,
           T* d = dxc + ih * g.W + (a * g.SW - g.PW + kw);
           if (g.SW == 1) {
             for (int64_t i = 0; i < b - a; ++i) d[i] += src[i];
+          } else if (g.SW == 2) {
+            for (int64_t i = 0; i < b - a; ++i) d[2 * i] += src[i];
           } else {
             const int64_t s = g.SW;
             for (int64_t i = 0; i < b - a; ++i) d[i * s] += src[i];

@@ -58,10 +58,13 @@ inline float exp_nonpos_f32(float a) {
   return underflow ? 0.0f : y;
 }
 
-// exp(-|x|), in (0, 1].
+// exp(-|x|), in (0, 1]: the only exponential the stable sigmoid needs.
+// Overloaded rather than templated so float takes the vectorisable path.
 inline float exp_neg_abs(float x) { return exp_nonpos_f32(-std::fabs(x)); }
 inline double exp_neg_abs(double x) { return std::exp(-std::fabs(x)); }
 
+// sigmoid(x) with e = exp(-|x|): 1/(1+e) for x >= 0, e/(1+e) = 1/(1+e^-x)
+// for x < 0. Never forms exp(+|x|), which overflows for |x| > 88 (float).
 template <typename T>
 inline T stable_sigmoid(T x) {
   const T e = exp_neg_abs(x);
@@ -70,6 +73,8 @@ inline T stable_sigmoid(T x) {
 }
 
 // ---- raw kernels: contiguous arrays of n elements ----------------------
+// Shapes: out, x, y, dout, dx all (n). Each parallel_for block owns a
+// contiguous range, so every element is written once (deterministic).
 
 template <typename T>
 void sigmoid_forward(T* __restrict out, const T* __restrict x, int64_t n) {
@@ -147,6 +152,7 @@ void gelu_backward(T* __restrict dx, const T* __restrict dout, const T* __restri
 
 // ---- autograd glue -----------------------------------------------------------
 
+// One node type for the four activations; the kind picks the kernel pair.
 enum class ActKind { sigmoid, silu, relu, gelu };
 
 struct ActivationNode : Node {
@@ -172,6 +178,8 @@ struct ActivationNode : Node {
   void release_saved() override { saved = Tensor(); }
 };
 
+// Contiguous input, forward kernel, then (if a gradient can flow) a node
+// holding one alias: y for sigmoid/relu, x for silu/gelu.
 Tensor activation(ActKind kind, OpId id, const Tensor& x_in) {
   const char* op = op_name(id);
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();

@@ -22,6 +22,8 @@
 // gradient (channel blocks of dW, (image, channel block) of dx), so every
 // reduction has a fixed order: results are bitwise reproducible.
 // 1x1 stride-1 pad-0 convs skip im2col: x_n itself is the column matrix.
+#include <omp.h>
+
 #include <algorithm>
 
 #include "core/autograd/tape.h"
@@ -43,7 +45,7 @@ bool is_pointwise(const ConvGeom& g) {
 // a multiple of 16 (one AVX-512 float vector) unless it covers all pixels.
 template <typename T>
 int64_t tile_pixels(int64_t rows, int64_t pixels) {
-  constexpr int64_t kTileBytes = 384 * 1024;
+  constexpr int64_t kTileBytes = 384 * 1024;  // 128 KiB..1 MiB measured within ~3%
   int64_t L = kTileBytes / (std::max<int64_t>(rows, 1) * static_cast<int64_t>(sizeof(T)));
   L = std::max<int64_t>(L / 16 * 16, 64);
   return std::min(L, pixels);
@@ -51,48 +53,75 @@ int64_t tile_pixels(int64_t rows, int64_t pixels) {
 
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
 
+// Calls f(i) for every item i in [0, n), items handed out to threads one at
+// a time (OpenMP dynamic schedule). Each item computes the same values
+// whichever thread runs it (items own disjoint outputs and reduce inside in
+// a fixed order), so results stay bitwise reproducible; what the dynamic
+// hand-out buys is balance: a short last tile, or a thread that the OS
+// deschedules on this shared machine, no longer stalls the other thread
+// at the end of a static block. Runs inline below ~64k element-ops of work,
+// for one item (the GEMM then splits across the threads itself), or inside
+// a parallel region.
+template <typename F>
+void parallel_items(int64_t n, int64_t cost_per_item, F&& f) {
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  if (threads <= 1 || n <= 1 || n * cost_per_item < (1 << 16)) {
+    for (int64_t i = 0; i < n; ++i) f(i);
+    return;
+  }
+#pragma omp parallel for schedule(dynamic, 1) num_threads(static_cast<int>(std::min<int64_t>(threads, n)))
+  for (int64_t i = 0; i < n; ++i) f(i);
+}
+
 // ---- forward ------------------------------------------------------------------
 
 // x (N,C,H,W), w (OC, C*KH*KW), b (OC) or null, out (N,OC,OH,OW).
+// Item (n, tile [p0, p1)):  out_n[:, p0:p1] = W col_n[:, p0:p1] (+ b), where
+// the col tile is built by this thread right before its GEMM consumes it.
+// The output block is strided (ldc = OH*OW), so no copy-out is needed.
 template <typename T>
 void conv2d_forward(T* out, const T* x, const T* w, const T* b, int64_t N, int64_t OC,
                     const ConvGeom& g) {
   const int64_t P = g.pixels(), CKK = g.C * g.kernel_area(), HW = g.H * g.W;
   const bool pointwise = is_pointwise(g);
   int64_t L = tile_pixels<T>(CKK, P);
-  // Enough items to keep every thread busy when the batch is small.
+  // Enough items to keep every thread busy when the batch is small (a
+  // batch-1 256-channel layer at 21x21 has P = 441: 7 tiles of 64 pixels).
+  // Tiles shorter than 64 pixels would starve the GEMM kernel (its packed
+  // panels are 48 columns wide), so the split stops there.
   const int64_t want = 4 * num_threads();
   if (N * ceil_div(P, L) < want) {
     const int64_t per_image = ceil_div(want, N);
     L = std::min({L, P, std::max<int64_t>(64, ceil_div(ceil_div(P, per_image), 16) * 16)});
   }
   const int64_t tiles = ceil_div(P, L);
-  parallel_for(N * tiles, OC * CKK * L, [&](int64_t lo, int64_t hi) {
-    for (int64_t item = lo; item < hi; ++item) {
-      const int64_t n = item / tiles, p0 = (item % tiles) * L, p1 = std::min(P, p0 + L);
-      const int64_t len = p1 - p0;
-      T* o = out + n * OC * P + p0;
-      const T* col;
-      int64_t ldcol;
-      if (pointwise) {
-        col = x + n * g.C * HW + p0;
-        ldcol = P;
-      } else {
-        T* ws = thread_workspace<T>(0, static_cast<size_t>(CKK * len));
-        im2col(x + n * g.C * HW, g, 0, g.C, p0, p1, ws, len);
-        col = ws;
-        ldcol = len;
-      }
-      if (b)
-        for (int64_t oc = 0; oc < OC; ++oc) std::fill(o + oc * P, o + oc * P + len, b[oc]);
-      gemm<T>(false, false, OC, len, CKK, T(1), w, CKK, col, ldcol, b ? T(1) : T(0), o, P);
+  parallel_items(N * tiles, OC * CKK * L, [&](int64_t item) {
+    const int64_t n = item / tiles, p0 = (item % tiles) * L, p1 = std::min(P, p0 + L);
+    const int64_t len = p1 - p0;
+    T* o = out + n * OC * P + p0;
+    const T* col;
+    int64_t ldcol;
+    if (pointwise) {
+      col = x + n * g.C * HW + p0;
+      ldcol = P;
+    } else {
+      T* ws = thread_workspace<T>(0, static_cast<size_t>(CKK * len));
+      im2col(x + n * g.C * HW, g, 0, g.C, p0, p1, ws, len);
+      col = ws;
+      ldcol = len;
     }
+    // Bias: pre-fill the block and accumulate (beta = 1) rather than a
+    // second pass over the output.
+    if (b)
+      for (int64_t oc = 0; oc < OC; ++oc) std::fill(o + oc * P, o + oc * P + len, b[oc]);
+    gemm<T>(false, false, OC, len, CKK, T(1), w, CKK, col, ldcol, b ? T(1) : T(0), o, P);
   });
 }
 
 // ---- backward -----------------------------------------------------------------
 
-// db (OC) += sum over n and pixels of dout (N,OC,P). Items own channels.
+// db (OC) += sum over n and pixels of dout (N,OC,P). Items own output
+// channels; each channel sums image by image in a fixed order.
 template <typename T>
 void conv2d_backward_bias(T* db, const T* dout, int64_t N, int64_t OC, int64_t P) {
   parallel_for(OC, N * P, [&](int64_t lo, int64_t hi) {
@@ -112,44 +141,47 @@ void conv2d_backward_bias(T* db, const T* dout, int64_t N, int64_t OC, int64_t P
 // dW (OC, C*KH*KW) += sum_n dout_n col_n^T. Items are (channel block,
 // OC block): each owns a rectangle of dW and walks every (image, tile) in
 // order, so the sum over n and pixels has a fixed order. The OC split only
-// kicks in when there are fewer channels than threads (the RGB stem), at
-// the price of recomputing that channel block's im2col per OC block.
+// kicks in when there are fewer channels than threads (a 1-channel input),
+// at the price of recomputing that channel block's im2col per OC block.
 template <typename T>
 void conv2d_backward_weight(T* dw, const T* dout, const T* x, int64_t N, int64_t OC,
                             const ConvGeom& g) {
   const int64_t P = g.pixels(), KK = g.kernel_area(), CKK = g.C * KK, HW = g.H * g.W;
   const bool pointwise = is_pointwise(g);
   const int64_t threads = num_threads();
-  const int64_t cblocks = std::min(g.C, threads);
+  // Channel blocks of >= ~128 col rows (GEMM N), between 1 and 4 per thread:
+  // more blocks balance better, shorter ones slow the GEMM (measured on the
+  // bench shapes: the 3- and 16-channel layers want 1 per thread, the
+  // 256-channel and wide 1x1 ones gain ~10% from 4).
+  const int64_t cblocks = std::min(g.C, std::clamp<int64_t>(CKK / 128, threads, 4 * threads));
   const int64_t oblocks = std::min(ceil_div(threads, cblocks), std::max<int64_t>(1, OC / 8));
   const int64_t items = cblocks * oblocks;
-  parallel_for(items, ceil_div(2 * N * P * CKK * OC, items), [&](int64_t lo, int64_t hi) {
-    for (int64_t item = lo; item < hi; ++item) {
-      const int64_t cb = item / oblocks, ob = item % oblocks;
-      const int64_t c0 = g.C * cb / cblocks, c1 = g.C * (cb + 1) / cblocks;
-      const int64_t o0 = OC * ob / oblocks, o1 = OC * (ob + 1) / oblocks;
-      const int64_t rows = (c1 - c0) * KK;
-      const int64_t L = pointwise ? P : tile_pixels<T>(rows, P);
-      for (int64_t n = 0; n < N; ++n) {
-        const T* xn = x + n * g.C * HW;
-        const T* dn = dout + n * OC * P + o0 * P;
-        for (int64_t p0 = 0; p0 < P; p0 += L) {
-          const int64_t p1 = std::min(P, p0 + L), len = p1 - p0;
-          const T* col;
-          int64_t ldcol;
-          if (pointwise) {
-            col = xn + c0 * HW + p0;
-            ldcol = P;
-          } else {
-            T* ws = thread_workspace<T>(0, static_cast<size_t>(rows * len));
-            im2col(xn, g, c0, c1, p0, p1, ws, len);
-            col = ws;
-            ldcol = len;
-          }
-          // dW[o0:o1, c0*KK : c1*KK] += dout_n[o0:o1, p0:p1] * col^T
-          gemm<T>(false, true, o1 - o0, rows, len, T(1), dn + p0, P, col, ldcol, T(1),
-                  dw + o0 * CKK + c0 * KK, CKK);
+  parallel_items(items, ceil_div(2 * N * P * CKK * OC, items), [&](int64_t item) {
+    const int64_t cb = item / oblocks, ob = item % oblocks;
+    const int64_t c0 = g.C * cb / cblocks, c1 = g.C * (cb + 1) / cblocks;
+    const int64_t o0 = OC * ob / oblocks, o1 = OC * (ob + 1) / oblocks;
+    const int64_t rows = (c1 - c0) * KK;
+    // 1x1: x_n's channel rows are the col block (K = all pixels at once).
+    const int64_t L = pointwise ? P : tile_pixels<T>(rows, P);
+    for (int64_t n = 0; n < N; ++n) {
+      const T* xn = x + n * g.C * HW;
+      const T* dn = dout + n * OC * P + o0 * P;
+      for (int64_t p0 = 0; p0 < P; p0 += L) {
+        const int64_t p1 = std::min(P, p0 + L), len = p1 - p0;
+        const T* col;
+        int64_t ldcol;
+        if (pointwise) {
+          col = xn + c0 * HW + p0;
+          ldcol = P;
+        } else {
+          T* ws = thread_workspace<T>(0, static_cast<size_t>(rows * len));
+          im2col(xn, g, c0, c1, p0, p1, ws, len);
+          col = ws;
+          ldcol = len;
         }
+        // dW[o0:o1, c0*KK : c1*KK] += dout_n[o0:o1, p0:p1] * col^T
+        gemm<T>(false, true, o1 - o0, rows, len, T(1), dn + p0, P, col, ldcol, T(1),
+                dw + o0 * CKK + c0 * KK, CKK);
       }
     }
   });
@@ -163,30 +195,32 @@ void conv2d_backward_input(T* dx, const T* dout, const T* w, int64_t N, int64_t 
                            const ConvGeom& g) {
   const int64_t P = g.pixels(), KK = g.kernel_area(), CKK = g.C * KK, HW = g.H * g.W;
   const bool pointwise = is_pointwise(g);
-  // Channel blocks: as large as possible while giving >= 2 items per thread.
+  // Channel blocks: as large as possible (taller GEMMs) while giving >= 2
+  // items per thread; a training batch (N >= 4) gets one item per image.
   const int64_t want = 2 * num_threads();
   const int64_t per_image = std::min(g.C, std::max<int64_t>(1, ceil_div(want, N)));
   const int64_t items = N * per_image;
-  parallel_for(items, ceil_div(2 * N * P * CKK * OC, items), [&](int64_t lo, int64_t hi) {
-    for (int64_t item = lo; item < hi; ++item) {
-      const int64_t n = item / per_image, cb = item % per_image;
-      const int64_t c0 = g.C * cb / per_image, c1 = g.C * (cb + 1) / per_image;
-      const int64_t rows = (c1 - c0) * KK;
-      const T* dn = dout + n * OC * P;
-      T* dxn = dx + n * g.C * HW;
-      if (pointwise) {
-        // dx_n[c0:c1, :] += W[:, c0:c1]^T dout_n, straight into dx.
-        gemm<T>(true, false, rows, P, OC, T(1), w + c0, CKK, dn, P, T(1), dxn + c0 * HW, HW);
-        continue;
-      }
-      const int64_t L = tile_pixels<T>(rows, P);
-      T* dcol = thread_workspace<T>(1, static_cast<size_t>(rows * L));
-      for (int64_t p0 = 0; p0 < P; p0 += L) {
-        const int64_t p1 = std::min(P, p0 + L), len = p1 - p0;
-        // dcol = W[:, c0*KK : c1*KK]^T dout_n[:, p0:p1]
-        gemm<T>(true, false, rows, len, OC, T(1), w + c0 * KK, CKK, dn + p0, P, T(0), dcol, len);
-        col2im(dcol, g, c0, c1, p0, p1, len, dxn);
-      }
+  parallel_items(items, ceil_div(2 * N * P * CKK * OC, items), [&](int64_t item) {
+    const int64_t n = item / per_image, cb = item % per_image;
+    const int64_t c0 = g.C * cb / per_image, c1 = g.C * (cb + 1) / per_image;
+    const int64_t rows = (c1 - c0) * KK;
+    const T* dn = dout + n * OC * P;
+    T* dxn = dx + n * g.C * HW;
+    if (pointwise) {
+      // dx_n[c0:c1, :] += W[:, c0:c1]^T dout_n, straight into dx.
+      gemm<T>(true, false, rows, P, OC, T(1), w + c0, CKK, dn, P, T(1), dxn + c0 * HW, HW);
+      return;
+    }
+    // Tiles of dcol stay in L2 between the GEMM that writes them and the
+    // col2im that scatters them; the item owns dx_n[c0:c1] entirely, so
+    // overlapping windows of neighbouring tiles add up in a fixed order.
+    const int64_t L = tile_pixels<T>(rows, P);
+    T* dcol = thread_workspace<T>(1, static_cast<size_t>(rows * L));
+    for (int64_t p0 = 0; p0 < P; p0 += L) {
+      const int64_t p1 = std::min(P, p0 + L), len = p1 - p0;
+      // dcol = W[:, c0*KK : c1*KK]^T dout_n[:, p0:p1]
+      gemm<T>(true, false, rows, len, OC, T(1), w + c0 * KK, CKK, dn + p0, P, T(0), dcol, len);
+      col2im(dcol, g, c0, c1, p0, p1, len, dxn);
     }
   });
 }
@@ -196,6 +230,8 @@ struct Conv2dNode : Node {
   ConvGeom g{};
   int64_t N = 0, OC = 0;
 
+  // dinp[i] is undefined for inputs that need no gradient (a frozen weight,
+  // the image fed to the stem, an absent bias): those passes are skipped.
   void backward(const std::vector<Tensor>& dout, std::vector<Tensor>& dinp) override {
     dispatch_float(name(), dout[0].dtype(), [&](auto tag) {
       using T = decltype(tag);

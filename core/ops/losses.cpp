@@ -37,6 +37,7 @@
 namespace auxft {
 namespace {
 
+// Fixed sizes (not thread-count dependent), so the summation order is fixed.
 constexpr int64_t kChunk = 16384;  // elements per partial sum
 constexpr int64_t kTile = 64;      // inner positions per cross-entropy task
 
@@ -57,6 +58,8 @@ double chunked_sum(int64_t n, int64_t cost, F&& f) {
   return s;
 }
 
+// pred/logits and target: same shape (no broadcasting, unlike torch's
+// warning-only path) and same dtype.
 void check_pair(const char* op, const char* a_name, const Tensor& a, const Tensor& b) {
   if (a.shape() != b.shape())
     shape_error(op, std::string(a_name) + " " + shape_str(a.shape()) + " and target " + shape_str(b.shape()) +
@@ -67,6 +70,8 @@ void check_pair(const char* op, const char* a_name, const Tensor& a, const Tenso
                         " must have the same dtype");
 }
 
+// bce/cross-entropy give the target no gradient. A target that requires one
+// (grad mode on) would silently get none, unlike torch: refuse it instead.
 void refuse_target_grad(const char* op, const Tensor& target) {
   if (needs_grad({&target}))
     shape_error(op, "target " + shape_str(target.shape()) +
@@ -77,8 +82,10 @@ Tensor contiguous_input(const Tensor& x) { return x.is_contiguous() ? x : x.cont
 
 // ---- pointwise losses: value l(p, t) and dl/dp --------------------------------
 
+// The three elementwise losses share kernels and node; the kind picks l and dl/dp.
 enum class PointKind { l1, mse, bce };
 
+// The per-element loss l(p, t); bce's form never exponentiates a positive number.
 template <typename T>
 inline T point_value(PointKind k, T p, T t) {
   switch (k) {
@@ -89,6 +96,7 @@ inline T point_value(PointKind k, T p, T t) {
   return T(0);
 }
 
+// dl/dp; the target's derivative is its negative (l1, mse only).
 template <typename T>
 inline T point_deriv(PointKind k, T p, T t) {
   switch (k) {
@@ -103,7 +111,8 @@ inline T point_deriv(PointKind k, T p, T t) {
   return T(0);
 }
 
-// p, t (n) -> out (n) for none, or out[0] = sum (/ n for mean).
+// p, t (n) -> out (n) for none, or out[0] = sum (/ n for mean). For mean and
+// sum no per-element buffer is made: values go straight into the chunk sums.
 template <typename T>
 void point_loss_forward(PointKind k, T* out, const T* p, const T* t, int64_t n, Reduction r) {
   if (r == Reduction::none) {
@@ -133,6 +142,7 @@ void point_loss_backward(PointKind k, T* dp, T* dt, const T* g, const T* p, cons
   });
 }
 
+// inputs: (pred, target) for l1/mse, (logits) alone for bce.
 struct PointLossNode : Node {
   PointKind kind = PointKind::l1;
   Reduction red = Reduction::mean;
@@ -177,7 +187,7 @@ Tensor point_loss(PointKind kind, OpId id, const char* pred_name, const Tensor& 
 
 // ---- cross entropy with soft targets -------------------------------------------
 
-// x, t viewed as (O, C, I) around the class dim.
+// x, t viewed as (O, C, I) around the class dim; a position is an (o, i) pair.
 struct ClassSplit {
   int64_t outer = 1, C = 1, inner = 1;
 };
@@ -259,6 +269,8 @@ void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x,
   });
 }
 
+// Saves aliases of the logits and target and the 2 values per position that
+// rebuild the softmax in backward (no class-sized buffer is kept).
 struct CrossEntropySoftNode : Node {
   ClassSplit split;
   Reduction red = Reduction::mean;

@@ -40,83 +40,156 @@ inline bool takes_over(T v, T m) {
   return v > m || v != v;
 }
 
-// One plane: out (OH, OW) and, when idx is not null, the winners' indices.
-// hmax / harg: scratch of H * OW (the horizontal pass over every input row).
-template <typename T>
-void max_pool_plane(const T* x, T* out, int64_t* idx, const PoolGeom& g, T* hmax, int32_t* harg) {
+// One plane: out (OH, OW) and, with kIdx, the winners' flat indices.
+// Scratch (per thread): hmax / harg of H * OW (the horizontal pass over every
+// input row: row max and its flat index ih * W + iw), prow of W + 2 PW (one
+// input row between -inf pads), vbuf of OW.
+// Every loop is branch-free over ow, so it vectorises (compare, blend value
+// and index); a data-dependent `if` here mispredicts on half the taps.
+// The geometry is copied into locals: with stores through int pointers in
+// the loops, the compiler would otherwise reload it from memory each time.
+template <typename T, bool kIdx>
+void max_pool_plane(const T* x, T* out, int64_t* idx, const PoolGeom& g, T* hmax, int32_t* harg, T* prow,
+                    int32_t* vbuf) {
+  const int64_t H = g.H, W = g.W, KH = g.KH, KW = g.KW, SH = g.SH, SW = g.SW, PH = g.PH, PW = g.PW;
+  const int64_t OH = g.OH, OW = g.OW;
   const T ninf = -std::numeric_limits<T>::infinity();
-  // Horizontal pass: hmax[ih][ow] = max over the in-image taps of row ih.
-  for (int64_t ow = 0; ow < g.OW; ++ow) {
-    const int64_t iw0 = ow * g.SW - g.PW;
-    const int64_t lo = std::max<int64_t>(iw0, 0), hi = std::min<int64_t>(iw0 + g.KW, g.W);
-    // Interior columns (all KW taps inside) are handled in the vector loop below.
-    if (lo == iw0 && hi == iw0 + g.KW) continue;
-    for (int64_t ih = 0; ih < g.H; ++ih) {
-      const T* row = x + ih * g.W;
-      T m = ninf;
-      int32_t a = static_cast<int32_t>(lo);
-      for (int64_t iw = lo; iw < hi; ++iw)
-        if (takes_over(row[iw], m)) {
-          m = row[iw];
-          a = static_cast<int32_t>(iw);
-        }
-      hmax[ih * g.OW + ow] = m;
-      harg[ih * g.OW + ow] = a;
+  std::fill(prow, prow + PW, ninf);
+  std::fill(prow + PW + W, prow + 2 * PW + W, ninf);
+  // Horizontal pass. Each window starts from its first in-image tap
+  // (column max(ow*SW - PW, 0), which exists as PW <= KW/2): an all -inf
+  // window then reports that tap, as torch does. Pads are -inf and never
+  // take over (-inf > m is false, and they are not NaN).
+  for (int64_t ih = 0; ih < H; ++ih) {
+    std::copy(x + ih * W, x + (ih + 1) * W, prow + PW);
+    T* hm = hmax + ih * OW;
+    int32_t* ha = harg + ih * OW;
+    const int32_t base = static_cast<int32_t>(ih * W);
+    for (int64_t ow = 0; ow < OW; ++ow) {
+      const int64_t first = std::max<int64_t>(ow * SW - PW, 0);
+      hm[ow] = prow[first + PW];
+      if (kIdx) ha[ow] = base + static_cast<int32_t>(first);
     }
-  }
-  // Interior: ow in [ow_a, ow_b), vectorisable over ow.
-  const int64_t ow_a = std::min<int64_t>(g.OW, (g.PW + g.SW - 1) / g.SW);
-  const int64_t ow_b = std::max<int64_t>(ow_a, std::min<int64_t>(g.OW, g.W + g.PW - g.KW >= 0 ? (g.W + g.PW - g.KW) / g.SW + 1 : 0));
-  for (int64_t ih = 0; ih < g.H && ow_b > ow_a; ++ih) {
-    const T* row = x + ih * g.W;  // taps ow*SW - PW + kw are all in the row here
-    T* hm = hmax + ih * g.OW;
-    int32_t* ha = harg + ih * g.OW;
-    for (int64_t ow = ow_a; ow < ow_b; ++ow) {
-      hm[ow] = row[ow * g.SW - g.PW];
-      ha[ow] = static_cast<int32_t>(ow * g.SW - g.PW);
-    }
-    for (int64_t kw = 1; kw < g.KW; ++kw)
-      for (int64_t ow = ow_a; ow < ow_b; ++ow) {
-        const T v = row[ow * g.SW - g.PW + kw];
+    for (int64_t kw = 0; kw < KW; ++kw)
+      for (int64_t ow = 0; ow < OW; ++ow) {
+        const T v = prow[ow * SW + kw];  // x[ih][ow*SW - PW + kw]
         const bool t = takes_over(v, hm[ow]);
         hm[ow] = t ? v : hm[ow];
-        ha[ow] = t ? static_cast<int32_t>(ow * g.SW - g.PW + kw) : ha[ow];
+        if (kIdx) ha[ow] = t ? base + static_cast<int32_t>(ow * SW + kw - PW) : ha[ow];
       }
   }
-  // Vertical pass over the row results.
-  for (int64_t oh = 0; oh < g.OH; ++oh) {
-    const int64_t ih0 = oh * g.SH - g.PH;
-    const int64_t lo = std::max<int64_t>(ih0, 0), hi = std::min<int64_t>(ih0 + g.KH, g.H);
-    T* o = out + oh * g.OW;
-    int64_t* oi = idx ? idx + oh * g.OW : nullptr;
-    std::copy(hmax + lo * g.OW, hmax + (lo + 1) * g.OW, o);
-    if (oi)
-      for (int64_t ow = 0; ow < g.OW; ++ow) oi[ow] = lo * g.W + harg[lo * g.OW + ow];
+// Vertical pass over the row results, branch-free as well.
+  for (int64_t oh = 0; oh < OH; ++oh) {
+    const int64_t ih0 = oh * SH - PH;
+    const int64_t lo = std::max<int64_t>(ih0, 0), hi = std::min<int64_t>(ih0 + KH, H);
+    T* o = out + oh * OW;
+    std::copy(hmax + lo * OW, hmax + (lo + 1) * OW, o);
+    if (kIdx) std::copy(harg + lo * OW, harg + (lo + 1) * OW, vbuf);
     for (int64_t ih = lo + 1; ih < hi; ++ih) {
-      const T* hm = hmax + ih * g.OW;
-      if (oi) {
-        const int32_t* ha = harg + ih * g.OW;
-        for (int64_t ow = 0; ow < g.OW; ++ow)
-          if (takes_over(hm[ow], o[ow])) {
-            o[ow] = hm[ow];
-            oi[ow] = ih * g.W + ha[ow];
-          }
-      } else {
-        for (int64_t ow = 0; ow < g.OW; ++ow) o[ow] = takes_over(hm[ow], o[ow]) ? hm[ow] : o[ow];
+      const T* hm = hmax + ih * OW;
+      const int32_t* ha = harg + ih * OW;
+      for (int64_t ow = 0; ow < OW; ++ow) {
+        const bool t = takes_over(hm[ow], o[ow]);
+        o[ow] = t ? hm[ow] : o[ow];
+        if (kIdx) vbuf[ow] = t ? ha[ow] : vbuf[ow];
       }
     }
+    if (kIdx)
+      for (int64_t ow = 0; ow < OW; ++ow) idx[oh * OW + ow] = vbuf[ow];
   }
 }
 
-// x (planes, H, W) -> out (planes, OH, OW), idx likewise (or null).
+// Stride 1 in both dims (SPPF's k5 s1 p2): the same two passes, but over
+// the whole plane as flat arrays with row pitch Wp = W + 2 PW, so that each
+// pass is one long vector loop instead of H loops of OW (for a 21-wide SPPF
+// plane the scalar remainder of every short loop cost more than its body).
+// Entries in the pitch columns c >= OW mix neighbouring rows and are never
+// read back. Winners are kept as the tap offsets kw / kh, initialised to
+// the first in-image tap (the winner of an all -inf window, as in torch);
+// -inf pads never take over.
+// Scratch: tbuf H*Wp + KW + Hp*Wp + OH*Wp of T, ibuf (H + OH)*Wp of int32.
+template <typename T, bool kIdx>
+void max_pool_plane_s1(const T* x, T* out, int64_t* idx, const PoolGeom& g, T* tbuf, int32_t* ibuf) {
+  const int64_t H = g.H, W = g.W, KH = g.KH, KW = g.KW, PH = g.PH, PW = g.PW, OH = g.OH, OW = g.OW;
+  const int64_t Wp = W + 2 * PW, Hp = H + 2 * PH;
+  const T ninf = -std::numeric_limits<T>::infinity();
+  T* pin = tbuf;                // H rows of x between -inf pads, then KW -inf
+  T* hm = pin + H * Wp + KW;    // Hp rows: PH -inf rows, H rows of row maxima, PH -inf rows
+  T* vm = hm + Hp * Wp;         // OH rows of window maxima
+  int32_t* hk = ibuf;           // winning kw per row-max entry
+  int32_t* vk = hk + H * Wp;    // winning kh per window entry
+  for (int64_t ih = 0; ih < H; ++ih) {
+    T* r = pin + ih * Wp;
+    std::fill(r, r + PW, ninf);
+    std::copy(x + ih * W, x + (ih + 1) * W, r + PW);
+    std::fill(r + PW + W, r + Wp, ninf);
+  }
+  std::fill(pin + H * Wp, pin + H * Wp + KW, ninf);
+  // Horizontal: hrow[j] = max_kw pin[j + kw], j = ih * Wp + ow.
+  T* hrow = hm + PH * Wp;
+  const int64_t n1 = H * Wp;
+  std::fill(hm, hm + Hp * Wp, ninf);
+  if (kIdx)
+    for (int64_t ih = 0; ih < H; ++ih)
+      for (int64_t c = 0; c < Wp; ++c) hk[ih * Wp + c] = static_cast<int32_t>(std::max<int64_t>(PW - c, 0));
+  for (int64_t kw = 0; kw < KW; ++kw)
+    for (int64_t j = 0; j < n1; ++j) {
+      const T v = pin[j + kw];
+      const bool t = takes_over(v, hrow[j]);
+      hrow[j] = t ? v : hrow[j];
+      if (kIdx) hk[j] = t ? static_cast<int32_t>(kw) : hk[j];
+    }
+  // Vertical: vm[j] = max_kh hm[j + kh * Wp], j = oh * Wp + ow.
+  const int64_t n2 = OH * Wp;
+  std::fill(vm, vm + n2, ninf);
+  if (kIdx)
+    for (int64_t oh = 0; oh < OH; ++oh)
+      std::fill(vk + oh * Wp, vk + (oh + 1) * Wp, static_cast<int32_t>(std::max<int64_t>(PH - oh, 0)));
+  for (int64_t kh = 0; kh < KH; ++kh) {
+    const T* src = hm + kh * Wp;
+    for (int64_t j = 0; j < n2; ++j) {
+      const T v = src[j];
+      const bool t = takes_over(v, vm[j]);
+      vm[j] = t ? v : vm[j];
+      if (kIdx) vk[j] = t ? static_cast<int32_t>(kh) : vk[j];
+    }
+  }
+  for (int64_t oh = 0; oh < OH; ++oh) {
+    std::copy(vm + oh * Wp, vm + oh * Wp + OW, out + oh * OW);
+    if (kIdx)
+      for (int64_t ow = 0; ow < OW; ++ow) {
+        const int64_t ih = oh - PH + vk[oh * Wp + ow];
+        idx[oh * OW + ow] = ih * W + ow - PW + hk[ih * Wp + ow];
+      }
+  }
+}
+
+// x (planes, H, W) -> out (planes, OH, OW), idx likewise (or null: the
+// forward without grad skips the index bookkeeping).
 template <typename T>
 void max_pool2d_forward(T* out, int64_t* idx, const T* x, int64_t planes, const PoolGeom& g) {
-  parallel_for(planes, g.H * g.OW * 2 + g.OH * g.OW * g.KH, [&](int64_t lo, int64_t hi) {
-    T* hmax = thread_workspace<T>(2, static_cast<size_t>(g.H * g.OW));
-    int32_t* harg = thread_workspace<int32_t>(3, static_cast<size_t>(g.H * g.OW));
-    for (int64_t p = lo; p < hi; ++p)
-      max_pool_plane(x + p * g.H * g.W, out + p * g.OH * g.OW, idx ? idx + p * g.OH * g.OW : nullptr, g,
-                     hmax, harg);
+  const bool s1 = g.SH == 1 && g.SW == 1;
+  const int64_t Wp = g.W + 2 * g.PW, Hp = g.H + 2 * g.PH;
+  const size_t tn = s1 ? static_cast<size_t>((g.H + Hp + g.OH) * Wp + g.KW)
+                       : static_cast<size_t>(g.H * g.OW + g.W + 2 * g.PW);
+  const size_t in = s1 ? static_cast<size_t>((g.H + g.OH) * Wp) : static_cast<size_t>(g.H * g.OW + g.OW);
+  parallel_for(planes, g.H * g.OW * g.KW + g.OH * g.OW * g.KH, [&](int64_t lo, int64_t hi) {
+    T* tbuf = thread_workspace<T>(2, tn);
+    int32_t* ibuf = thread_workspace<int32_t>(3, in);
+    for (int64_t p = lo; p < hi; ++p) {
+      const T* xp = x + p * g.H * g.W;
+      T* op = out + p * g.OH * g.OW;
+      int64_t* ip = idx ? idx + p * g.OH * g.OW : nullptr;
+      if (s1) {
+        if (idx) max_pool_plane_s1<T, true>(xp, op, ip, g, tbuf, ibuf);
+        else max_pool_plane_s1<T, false>(xp, op, ip, g, tbuf, ibuf);
+      } else {
+        T* prow = tbuf + g.H * g.OW;
+        int32_t* vbuf = ibuf + g.H * g.OW;
+        if (idx) max_pool_plane<T, true>(xp, op, ip, g, tbuf, ibuf, prow, vbuf);
+        else max_pool_plane<T, false>(xp, op, ip, g, tbuf, ibuf, prow, vbuf);
+      }
+    }
   });
 }
 
@@ -167,6 +240,8 @@ Tensor max_pool2d(const Tensor& x_in, const Pool2dParams& p) {
   if (2 * PH > KH || 2 * PW > KW) shape_error(op, "padding must be at most half the kernel; got " + desc);
   const int64_t N = x_in.size(0), C = x_in.size(1), H = x_in.size(2), W = x_in.size(3);
   if (H + 2 * PH < KH || W + 2 * PW < KW) shape_error(op, "kernel larger than the padded input: " + desc);
+  if (H * W > std::numeric_limits<int32_t>::max())
+    shape_error(op, "planes above 2^31 elements are not supported: " + desc);
   PoolGeom g{H, W, KH, KW, SH, SW, PH, PW, (H + 2 * PH - KH) / SH + 1, (W + 2 * PW - KW) / SW + 1};
 
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();

@@ -32,6 +32,8 @@
 namespace auxft {
 namespace {
 
+// Fixed sizes, never derived from the thread count: that is what makes the
+// summation order (and so the rounding) the same on any machine.
 constexpr int64_t kChunk = 16384;  // elements per partial sum of a long row
 constexpr int64_t kTile = 256;     // inner positions per task when I > 1
 
@@ -55,6 +57,9 @@ struct ReducePlan {
   int64_t outer = 1, R = 1, inner = 1;
 };
 
+// Validates dims (range, repeats: errors name the op, the dims and the shape)
+// and finds the (O, R, I) view. Example: shape (2, 3, 4, 5), dims {1, 2}:
+// O = 2, R = 12, I = 5; dims {0, 2}: not one block -> permuted copy, O = 15, R = 8.
 ReducePlan plan_reduce(const char* op, const Shape& shape, const std::vector<int64_t>& dims, bool keepdim) {
   const int64_t rank = static_cast<int64_t>(shape.size());
   ReducePlan p;
@@ -94,7 +99,8 @@ ReducePlan plan_reduce(const char* op, const Shape& shape, const std::vector<int
   return p;
 }
 
-// x's contiguous data with the kept dims first and the reduced dims last.
+// x's contiguous data with the kept dims first and the reduced dims last
+// (one strided copy), which turns any dim set into the (O, R, 1) case.
 Tensor kept_then_reduced(const Tensor& x, const std::vector<bool>& reduced) {
   Tensor v = x.detach();
   Shape shape, strides;
@@ -125,6 +131,9 @@ double sum_run(const T* p, int64_t n) {
 }
 
 // x (O, R, I) -> out (O, I): out = scale * sum over R.
+// I == 1: rows are contiguous; a long row is split into kChunk partial sums
+// (parallel), added in chunk order. I > 1: tasks of (o, kTile inner
+// positions) sweep R with the tile as the contiguous, vectorised axis.
 template <typename T>
 void sum_forward(T* out, const T* x, int64_t O, int64_t R, int64_t I, double scale) {
   if (I == 1) {
@@ -164,7 +173,8 @@ void sum_forward(T* out, const T* x, int64_t O, int64_t R, int64_t I, double sca
   });
 }
 
-// dx (O, R, I) += scale * g (O, I) broadcast over R.
+// dx (O, R, I) += scale * g (O, I) broadcast over R. Parallel over the O*R
+// rows of dx, each written by one thread; (o, r) is stepped, not divided out.
 template <typename T>
 void sum_backward(T* dx, const T* g, int64_t O, int64_t R, int64_t I, double scale) {
   const T sc = static_cast<T>(scale);
@@ -241,6 +251,7 @@ void max_backward(T* dx, const T* g, const int64_t* idx, int64_t O, int64_t D, i
 
 // ---- autograd glue -------------------------------------------------------------
 
+// sum and mean share the node: mean is sum with scale 1/count. Nothing saved.
 struct SumNode : Node {
   ReducePlan plan;
   double scale = 1.0;  // 1 for sum, 1/count for mean
@@ -259,6 +270,7 @@ struct SumNode : Node {
   }
 };
 
+// Plans the layout, makes x (O, R, I)-shaped (permuting if needed), sums, records.
 Tensor reduce_sum(OpId id, const Tensor& x_in, const std::vector<int64_t>& dims, bool keepdim, bool is_mean) {
   const char* op = op_name(id);
   const ReducePlan plan = plan_reduce(op, x_in.shape(), dims, keepdim);
@@ -279,6 +291,7 @@ Tensor reduce_sum(OpId id, const Tensor& x_in, const std::vector<int64_t>& dims,
 }
 
 // Geometry of a one-dim reduction: x as (O, D, I), and the output shape.
+// An empty reduced dim has no max: an error (torch errors too).
 struct DimReduce {
   int64_t outer = 1, D = 1, inner = 1;
   Shape out_shape;
@@ -300,6 +313,7 @@ DimReduce plan_dim(const char* op, const Shape& shape, int64_t dim, bool keepdim
   return r;
 }
 
+// Saves the argmax indices, not x: backward only scatters g to them.
 struct MaxNode : Node {
   DimReduce geo;
   Tensor idx;  // int64 (O, I): which element along the dim was the max
@@ -324,6 +338,8 @@ Tensor mean(const Tensor& x, const std::vector<int64_t>& dims, bool keepdim) {
   return reduce_sum(OpId::Mean, x, dims, keepdim, true);
 }
 
+// max keeps the argmax (int64, output-shaped) for backward; argmax is the same
+// kernel without values or node.
 Tensor max(const Tensor& x_in, int64_t dim, bool keepdim) {
   const DimReduce geo = plan_dim("max", x_in.shape(), dim, keepdim);
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();

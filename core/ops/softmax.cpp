@@ -27,9 +27,11 @@
 namespace auxft {
 namespace {
 
+// Inner positions per task: enough for wide vectors, small enough that the
+// per-position scratch (max, sums) stays on the stack and in L1.
 constexpr int64_t kTile = 64;
 
-// Geometry of x around the softmax dim.
+// Geometry of x around the softmax dim: element (o, d, i) is at (o*D + d)*inner + i.
 struct DimSplit {
   int64_t outer = 1, D = 1, inner = 1;
 };
@@ -49,6 +51,7 @@ DimSplit split_at(const char* op, const Shape& shape, int64_t dim) {
 }
 
 // Calls f(o, i0, w) for every task: outer index o, inner positions [i0, i0 + w).
+// Tasks own disjoint output positions, so the threads never share an element.
 template <typename F>
 void for_each_tile(const DimSplit& s, int64_t cost_per_tile, F&& f) {
   const int64_t tiles = (s.inner + kTile - 1) / kTile;
@@ -106,6 +109,7 @@ void softmax_forward(T* y, const T* x, const DimSplit& s, bool log_out) {
   });
 }
 
+// dx, g, y (outer, D, inner):
 // softmax:      dx += y * (g - sum_d g*y)
 // log_softmax:  dx += g - exp(y) * sum_d g
 template <typename T>
@@ -135,6 +139,7 @@ void softmax_backward(T* dx, const T* g, const T* y, const DimSplit& s, bool log
 
 // ---- autograd glue -----------------------------------------------------------
 
+// Backward needs only y: both VJPs are written in terms of the output.
 struct SoftmaxNode : Node {
   DimSplit split;
   bool log_out = false;

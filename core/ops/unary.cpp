@@ -25,6 +25,9 @@
 namespace auxft {
 namespace {
 
+// One node type serves all ten ops: the kind selects the forward and backward
+// lambdas. The switch on it sits outside the loops, so every inner loop is a
+// flat, branch-free map that the compiler can vectorise.
 enum class UnaryKind { neg, add_scalar, mul_scalar, pow, exp, log, sqrt, abs, clamp, tanh };
 
 // Scalar parameters of the op (only the ones its kind uses are read).
@@ -34,7 +37,9 @@ struct UnaryParams {
   double lo = 0.0, hi = 0.0;       // clamp bounds
 };
 
-// What backward reads: nothing, the input, or the output.
+// What backward reads: nothing, the input, or the output. The output is
+// preferred where the VJP is cheap in it (exp, sqrt, tanh): it avoids
+// recomputing the function in backward.
 enum class Saved { none, input, output };
 
 Saved saved_of(UnaryKind k) {
@@ -66,9 +71,12 @@ OpId op_of(UnaryKind k) {
   return OpId::Neg;
 }
 
+// Integer exponents (2.0, -3.0) allow negative bases; anything else needs x > 0.
 bool is_integer(double p) { return std::isfinite(p) && std::floor(p) == p; }
 
-// out[i] = f(x[i]) for i < n (contiguous). cost: rough work per element.
+// out (n) = f(x (n)), both contiguous. cost: rough work per element, which
+// decides whether waking the second thread pays (parallel.h). __restrict:
+// out never aliases x (a fresh tensor), so no runtime overlap check is needed.
 template <typename T, typename F>
 void map_forward(T* __restrict out, const T* __restrict x, int64_t n, int64_t cost, F f) {
   parallel_for(n, cost, [&](int64_t lo, int64_t hi) {
@@ -76,7 +84,8 @@ void map_forward(T* __restrict out, const T* __restrict x, int64_t n, int64_t co
   });
 }
 
-// dx[i] += f(g[i], s[i]) where s is the saved input or output (or null).
+// dx (n) += f(g (n), s (n)), s the saved input or output (or null: f ignores it).
+// Each element is written by one thread only: deterministic.
 template <typename T, typename F>
 void map_backward(T* __restrict dx, const T* __restrict g, const T* __restrict s, int64_t n,
                   int64_t cost, F f) {
@@ -110,6 +119,7 @@ void pow_backward(T* dx, const T* g, const T* x, int64_t n, double p) {
   });
 }
 
+// out (n) = op(x (n)), per the table at the top.
 template <typename T>
 void unary_forward(UnaryKind k, const UnaryParams& prm, T* out, const T* x, int64_t n) {
   const T s = static_cast<T>(prm.s);
@@ -131,6 +141,7 @@ void unary_forward(UnaryKind k, const UnaryParams& prm, T* out, const T* x, int6
   }
 }
 
+// dx (n) += VJP of g (n), per the table at the top.
 // sv: the saved tensor's data (input or output per saved_of), or null.
 template <typename T>
 void unary_backward(UnaryKind k, const UnaryParams& prm, T* dx, const T* g, const T* sv, int64_t n) {
@@ -184,6 +195,8 @@ void check_pow_domain(const T* x, int64_t n, double p, const Shape& shape) {
     }
 }
 
+// The glue shared by all ten ops: contiguous input, forward kernel, then a
+// node (only when grad mode is on and x requires grad) with what backward reads.
 Tensor unary_op(UnaryKind kind, const Tensor& x_in, const UnaryParams& prm = {}) {
   const OpId id = op_of(kind);
   const char* op = op_name(id);

@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "core/npy.h"
+#include "tests/support/reference.h"
 #include "nn/translator.h"
 #include "tests/gradcheck/gradcheck.h"
 
@@ -15,13 +16,7 @@ namespace auxft::nn {
 namespace {
 
 const std::string& ref_dir() {
-  static const std::string dir = [] {
-    std::string d = ::testing::TempDir() + "/translator_ref";
-    std::filesystem::create_directories(d);
-    const std::string cmd = std::string(AUXFT_PYTHON) + " " + AUXFT_SOURCE_DIR + "/tests/nn/ref/translator_ref.py " + d;
-    if (std::system(cmd.c_str()) != 0) throw std::runtime_error("reference script failed: " + cmd);
-    return d;
-  }();
+  static const std::string dir = testing::reference_dir("tests/nn/ref/translator_ref.py");
   return dir;
 }
 

@@ -8,7 +8,10 @@
 //     the step (momentum 0.03, unbiased variance);
 //   - for one case per (scale, nc), covering both sizes: one backward of the
 //     fixed scalar loss L = sum_l <map_l, R_l> (seeded R_l), every parameter
-//     gradient.
+//     gradient. The script picks these inputs away from max-pool near-ties
+//     in SPPF (gap >= 1e-5), where the gradient is discontinuous and float32
+//     rounding alone decides which element gets it (torch f32 and f64 differ
+//     by 0.5% there).
 // Forward error: max|ours - ref| / max|ref| per tensor <= 1e-4; gradients:
 // the same relative error < 1e-3 on every tensor.
 //
@@ -110,7 +113,9 @@ void run_case(char scale, int64_t nc, int64_t imgsz, bool with_backward) {
   const std::string dir = root + "/" + tag + "_" + std::to_string(imgsz);
   const std::string weights = root + "/weights_" + tag + ".safetensors";
   // Must agree with BACKWARD in the script (a missing file fails below).
-  if (with_backward) ASSERT_TRUE(fs::exists(dir + "/grads.safetensors")) << dir;
+  if (with_backward) {
+    ASSERT_TRUE(fs::exists(dir + "/grads.safetensors")) << dir;
+  }
 
   YoloV8 model({scale, nc, 0, /*init=*/false});
   load_weights(model, weights);  // strict: every name and shape must match

@@ -109,13 +109,15 @@ TEST(Gemm, matches_naive_all_transposes_odd_sizes) {
 
 // ---- torch references ------------------------------------------------------------
 
-std::string python_with_torch() {
-  // The interpreter on PATH, or Debian's (python3-torch) when a pyenv shim hides it.
+// Runs the reference script with the python3 on PATH, or with Debian's
+// (python3-torch) when a pyenv shim on PATH hides it. True on success.
+bool run_reference_script(const std::string& dir, std::string& tried) {
   for (const char* py : {"python3", "/usr/bin/python3"}) {
-    const std::string cmd = std::string(py) + " -c 'import torch, numpy' > /dev/null 2>&1";
-    if (std::system(cmd.c_str()) == 0) return py;
+    const std::string cmd = std::string(py) + " " AUXFT_SOURCE_DIR "/tests/ops/ref/conv_ref.py " + dir;
+    tried += (tried.empty() ? "" : "; ") + cmd;
+    if (std::system((cmd + " 2> " + dir + ".stderr").c_str()) == 0) return true;
   }
-  return "";
+  return false;
 }
 
 struct RefErrors {
@@ -156,17 +158,17 @@ void compare(RefErrors& e, const std::string& name, const std::vector<Tensor>& i
 class TorchReference : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    const std::string py = python_with_torch();
-    if (py.empty()) {
-      error_ = "no python3 with torch and numpy (python3-torch) found";
-      return;
-    }
     dir_ = ::testing::TempDir() + "/conv_ref_" + std::to_string(getpid());
-    const std::string cmd = py + " " AUXFT_SOURCE_DIR "/tests/ops/ref/conv_ref.py " + dir_;
-    if (std::system(cmd.c_str()) != 0) error_ = "reference script failed: " + cmd;
+    std::string tried;
+    if (!run_reference_script(dir_, tried)) {
+      std::ifstream err(dir_ + ".stderr");
+      std::stringstream msg;
+      msg << err.rdbuf();
+      error_ = "reference script failed (needs python3 with torch and numpy): " + tried + "\n" + msg.str();
+    }
   }
   static void TearDownTestSuite() {
-    if (!dir_.empty()) std::system(("rm -rf " + dir_).c_str());
+    if (!dir_.empty()) std::system(("rm -rf " + dir_ + " " + dir_ + ".stderr").c_str());
   }
   // Manifest lines of one kind, split into name and integers.
   static std::vector<std::pair<std::string, std::vector<int64_t>>> cases(const std::string& kind) {
@@ -229,8 +231,9 @@ TEST_F(TorchReference, max_pool2d) {
               e.worst64, e.worst32);
 }
 
-// Inputs full of ties: the gradient must go where torch sends it (the first
-// maximum of each window), exactly.
+// Inputs full of ties (and windows of only -inf): the gradient must go where
+// torch sends it (the first maximum of each window; the first in-image tap
+// of an all -inf window), exactly.
 TEST_F(TorchReference, max_pool2d_tie_gradient) {
   ASSERT_TRUE(error_.empty()) << error_;
   int n = 0;
@@ -245,7 +248,7 @@ TEST_F(TorchReference, max_pool2d_tie_gradient) {
     }
     ++n;
   }
-  EXPECT_GE(n, 4);
+  EXPECT_GE(n, 7);
 }
 
 TEST_F(TorchReference, matmul) {

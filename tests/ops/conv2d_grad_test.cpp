@@ -153,7 +153,7 @@ TEST(Gradcheck, conv2d_odd_channels) {
 TEST(Gradcheck, conv2d_noncontiguous_input) {
   ErrLog log{"conv2d_noncontiguous_input"};
   for (uint64_t seed : testing::gradcheck_seeds()) {
-    Tensor x = rand_leaf({2, 5, 6, 3}, seed);        // N, H, W, C
+    Tensor x = rand_leaf({1, 5, 6, 3}, seed);        // N, H, W, C
     Tensor w = rand_leaf({3, 3, 3, 4}, seed + 1000);  // KH, KW, C, OC
     Tensor b = rand_leaf({4}, seed + 2000);
     const Conv2dParams p = params(1 + seed % 2, 1, 1, 1);

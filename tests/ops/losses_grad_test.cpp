@@ -160,6 +160,19 @@ void check_ce_scaled(const char* name, double scale, bool ridders) {
 TEST(Gradcheck, cross_entropy_soft_large_logits) { check_ce_scaled("cross_entropy_soft(large)", 8.0, false); }
 TEST(Gradcheck, cross_entropy_soft_ridders) { check_ce_scaled("cross_entropy_soft(ridders)", 3.0, true); }
 
+// Only the target requires grad (a learned target, as in distillation): it
+// alone gets a gradient, -dl/dp.
+TEST(Gradcheck, mse_loss_target_only) {
+  Tensor p = rand_leaf({2, 3}, 9);
+  Worst w{"mse_loss_target_only"};
+  for (uint64_t seed : testing::gradcheck_seeds()) {
+    Tensor t = target_near(rand_leaf({2, 3}, seed), seed);
+    const Reduction r = kReductions[seed % 3];
+    w.check(gradcheck1("mse_loss(target only)", [p, r](const std::vector<Tensor>& in) { return mse_loss(p, in[0], r); },
+                       {t}, seed));
+  }
+}
+
 // ---- errors ----------------------------------------------------------------
 
 void expect_msg(const std::function<void()>& fn, const char* msg) {

@@ -97,7 +97,8 @@ TEST(Gradcheck, max_pool2d_k2s2) {
 
 TEST(Gradcheck, max_pool2d_asymmetric) {
   ErrLog log{"max_pool2d_asymmetric"};
-  const Pool2dParams ps[] = {pool(3, 2, 1, 2, 1, 1), pool(2, 4, 2, 1, 1, 2), pool(1, 3, 1, 3, 0, 1), pool(4, 1, 3, 1, 2, 0)};
+  // Two stride-1 cases (the flat SPPF path) and two strided (the row path).
+  const Pool2dParams ps[] = {pool(3, 2, 1, 1, 1, 1), pool(2, 4, 2, 1, 1, 2), pool(1, 3, 1, 1, 0, 1), pool(4, 1, 3, 1, 2, 0)};
   for (uint64_t seed : testing::gradcheck_seeds()) check_pool(log, random_shape(seed, 4), ps[seed % 4], seed);
 }
 

@@ -2,5 +2,5 @@ file(GLOB TRAIN_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_tes
 if(TRAIN_TEST_SOURCES)
   add_executable(train_tests ${TRAIN_TEST_SOURCES})
   target_link_libraries(train_tests PRIVATE auxft_train auxft_gradcheck GTest::gtest_main)
-  gtest_discover_tests(train_tests PROPERTIES LABELS train DISCOVERY_TIMEOUT 60)
+  gtest_discover_tests(train_tests PROPERTIES LABELS train ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 endif()

@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "core/npy.h"
+#include "tests/support/reference.h"
 #include "core/ops/ops.h"
 #include "train/detection_loss.h"
 
@@ -15,14 +16,7 @@ namespace auxft::train {
 namespace {
 
 const std::string& reference_dir() {
-  static const std::string dir = [] {
-    std::string d = ::testing::TempDir() + "/detection_loss_ref";
-    std::filesystem::create_directories(d);
-    const std::string cmd = std::string(AUXFT_PYTHON) + " " + AUXFT_SOURCE_DIR +
-                            "/tests/train/ref/detection_loss_ref.py " + d;
-    if (std::system(cmd.c_str()) != 0) throw std::runtime_error("reference script failed: " + cmd);
-    return d;
-  }();
+  static const std::string dir = testing::reference_dir("tests/train/ref/detection_loss_ref.py");
   return dir;
 }
 

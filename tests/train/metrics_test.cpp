@@ -6,6 +6,7 @@
 #include <filesystem>
 
 #include "core/npy.h"
+#include "tests/support/reference.h"
 #include "train/metrics.h"
 
 namespace auxft::train {
@@ -71,10 +72,7 @@ TEST(Metrics, label_keeps_lowest_index_detection_not_best_iou) {
 }
 
 TEST(Metrics, ap_per_class_matches_numpy_reference) {
-  const std::string d = ::testing::TempDir() + "/ap_ref";
-  std::filesystem::create_directories(d);
-  const std::string cmd = std::string(AUXFT_PYTHON) + " " + AUXFT_SOURCE_DIR + "/tests/train/ref/ap_ref.py " + d;
-  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::string d = testing::reference_dir("tests/train/ref/ap_ref.py");
   Tensor tp_t = load_npy(d + "/tp.npy");
   std::vector<double> conf = load_npy(d + "/conf.npy").to_vector();
   std::vector<int64_t> pc, tc;

@@ -7,6 +7,7 @@
 #include <filesystem>
 
 #include "core/npy.h"
+#include "tests/support/reference.h"
 #include "core/ops/ops.h"
 #include "train/ema.h"
 #include "train/optimizer.h"
@@ -16,13 +17,7 @@ namespace auxft::train {
 namespace {
 
 const std::string& ref_dir() {
-  static const std::string dir = [] {
-    std::string d = ::testing::TempDir() + "/optim_ref";
-    std::filesystem::create_directories(d);
-    const std::string cmd = std::string(AUXFT_PYTHON) + " " + AUXFT_SOURCE_DIR + "/tests/train/ref/optim_ref.py " + d;
-    if (std::system(cmd.c_str()) != 0) throw std::runtime_error("reference script failed: " + cmd);
-    return d;
-  }();
+  static const std::string dir = testing::reference_dir("tests/train/ref/optim_ref.py");
   return dir;
 }
 

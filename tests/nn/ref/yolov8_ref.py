@@ -256,6 +256,32 @@ def randomize(model, seed):
             bn.num_batches_tracked.fill_(int(torch.randint(1, 1000, (1,), generator=g)))
 
 
+def sppf_min_gap(model, x):
+    """Smallest gap, over every window of SPPF's three chained k5 pools (= k5,
+    k9, k13 windows on its input), between the largest and second largest
+    input value. The max-pool gradient is discontinuous at ties: where the gap
+    is within float32 rounding, two correct implementations may send the
+    gradient to different elements, so the backward cases use inputs whose
+    gap exceeds MIN_POOL_GAP (R15: keep inputs away from kinks)."""
+    feats = {}
+    h = model.model[9].cv1.register_forward_hook(lambda mod, i, o: feats.__setitem__("x", o.detach().double()))
+    model.train()
+    with torch.no_grad():
+        model(x)
+    h.remove()
+    t, gap = feats["x"], float("inf")
+    for k in (5, 9, 13):
+        for c in range(0, t.shape[1], 32):  # channel chunks keep the unfold small
+            part = t[:, c:c + 32]
+            unf = F.unfold(F.pad(part, (k // 2,) * 4, value=-float("inf")), k).view(1, part.shape[1], k * k, -1)
+            top = unf.topk(2, dim=2).values
+            gap = min(gap, float((top[:, :, 0] - top[:, :, 1]).min()))
+    return gap
+
+
+MIN_POOL_GAP = 1e-5
+
+
 # ---- commands ----------------------------------------------------------------------
 CASES = [(s, nc, sz) for s in ("n", "s") for nc in (80, 31) for sz in (640, 672)]
 # Cases that also check the backward: each scale with both class counts and
@@ -282,8 +308,20 @@ def cmd_parity(out):
         m.load_state_dict(sd)
         d = os.path.join(out, f"{scale}{nc}_{sz}")
         os.makedirs(d, exist_ok=True)
-        g = torch.Generator().manual_seed(3000 + ci)
-        x = torch.rand((1, 3, sz, sz), generator=g)
+        backward = (scale, nc, sz) in BACKWARD
+        for attempt in range(50):
+            g = torch.Generator().manual_seed(3000 + 100 * ci + attempt)
+            x = torch.rand((1, 3, sz, sz), generator=g)
+            if not backward:
+                break
+            gap = sppf_min_gap(m, x)
+            if gap > MIN_POOL_GAP:
+                break
+            print(f"yolov8_ref: case {scale}{nc}_{sz}: input {attempt} has an SPPF near-tie ({gap:.2g}), next",
+                  flush=True)
+        else:
+            raise RuntimeError("no input without SPPF near-ties found")
+        m.load_state_dict(sd)  # undo the probe's running-stat update
         np.save(os.path.join(d, "x.npy"), x.numpy())
         m.eval()
         with torch.no_grad():
@@ -293,7 +331,6 @@ def cmd_parity(out):
         # fixed scalar loss L = sum_l <map_l, R_l> with seeded R_l.
         m.train()
         m.zero_grad(set_to_none=True)
-        backward = (scale, nc, sz) in BACKWARD
         with torch.set_grad_enabled(backward):
             maps = m(x)
         for i, t in enumerate(maps):
@@ -312,20 +349,29 @@ def cmd_parity(out):
         f.write("ok\n")
 
 
+def median_ms(f, runs):
+    f()  # warm-up
+    t = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        f()
+        t.append((time.perf_counter() - t0) * 1000)
+    return sorted(t)[len(t) // 2]
+
+
 def cmd_bench(a):
+    """Same protocol as bench/bench_yolo.cpp: median of runs after a warm-up."""
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
     m = YOLOv8(a.scale, a.nc)
     m.eval()
     x = torch.rand(1, 3, a.imgsz, a.imgsz)
-    with torch.no_grad():
-        for _ in range(a.warmup):
+
+    def infer():
+        with torch.no_grad():
             m(x)
-        t0 = time.perf_counter()
-        for _ in range(a.iters):
-            m(x)
-        eval_ms = (time.perf_counter() - t0) * 1000 / a.iters
-    res = {"threads": a.threads, "eval_ms": eval_ms}
+
+    res = {"threads": a.threads, "eval_ms": median_ms(infer, a.iters)}
     if a.train_iters > 0:
         m.train()
         xb = torch.rand(a.train_batch, 3, a.train_imgsz, a.train_imgsz)
@@ -335,11 +381,7 @@ def cmd_bench(a):
             loss = sum(t.mean() for t in m(xb))
             loss.backward()
 
-        step()  # warm-up
-        t0 = time.perf_counter()
-        for _ in range(a.train_iters):
-            step()
-        res["train_ms_per_image"] = (time.perf_counter() - t0) * 1000 / a.train_iters / a.train_batch
+        res["train_ms_per_image"] = median_ms(step, a.train_iters) / a.train_batch
     print(json.dumps(res), flush=True)
 
 
@@ -353,7 +395,6 @@ def main():
     b.add_argument("--scale", default="n")
     b.add_argument("--nc", type=int, default=80)
     b.add_argument("--imgsz", type=int, default=640)
-    b.add_argument("--warmup", type=int, default=2)
     b.add_argument("--iters", type=int, default=10)
     b.add_argument("--train-imgsz", type=int, default=672)
     b.add_argument("--train-batch", type=int, default=4)

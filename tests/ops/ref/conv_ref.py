@@ -37,6 +37,7 @@ POOL = [
     ("k3s2p1", 2, 3, 13, 16, 3, 3, 2, 2, 1, 1),
     ("k2s2_odd", 1, 4, 9, 7, 2, 2, 2, 2, 0, 0),
     ("asym_k3x2_s1x2_p1x1", 1, 3, 8, 11, 3, 2, 1, 2, 1, 1),
+    ("asym_k3x4_s1_p1x2", 2, 3, 8, 11, 3, 4, 1, 1, 1, 2),
 ]
 MATMUL = [
     ("attn_bhtd", (2, 3, 7, 5), (2, 3, 5, 7)),
@@ -74,9 +75,15 @@ def main():
             y = F.max_pool2d(t(x), (kh, kw), (sh, sw), (ph, pw)).numpy()
             save(name, x=x, y=y)
             lines.append(f"pool {name} {n} {c} {h} {w} {kh} {kw} {sh} {sw} {ph} {pw}")
-    # Ties: small integers, so most windows hold several equal maxima.
-    for (name, n, c, h, w, kh, kw, sh, sw, ph, pw) in POOL:
-        x = t(rng.integers(0, 3, (n, c, h, w)).astype(np.float64)).requires_grad_()
+    # Ties: small integers, so most windows hold several equal maxima; the
+    # neginf_ cases make most entries -inf, so some windows are all -inf
+    # (torch then picks the window's first in-image tap).
+    NEGINF = [("neginf_k5s1p2", 1, 2, 6, 7, 5, 5, 1, 1, 2, 2), ("neginf_k3s2p1", 1, 2, 7, 6, 3, 3, 2, 2, 1, 1)]
+    for (name, n, c, h, w, kh, kw, sh, sw, ph, pw) in POOL + NEGINF:
+        xv = rng.integers(0, 3, (n, c, h, w)).astype(np.float64)
+        if name.startswith("neginf"):
+            xv[rng.random(xv.shape) < 0.85] = -np.inf
+        x = t(xv).requires_grad_()
         y = F.max_pool2d(x, (kh, kw), (sh, sw), (ph, pw))
         g = torch.from_numpy(rng.standard_normal(tuple(y.shape)))
         (y * g).sum().backward()

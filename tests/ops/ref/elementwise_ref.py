@@ -56,9 +56,9 @@ def bce_ref(x, t, reduction):
 def log_softmax_ref(x, dim):
     # torch.log_softmax computes (x - m) - log(sum exp(x - m)); for a near
     # one-hot row the sum is 1 + tiny and log() rounds the tiny part, so its
-    # max element (~ -tiny) carries a relative error of 1e-16 / tiny (3e-11
-    # for one case here, against mpmath). log1p of the other terms' sum keeps
-    # full precision; main() checks this form against torch.log_softmax to
+    # max element (~ -tiny) carries a relative error of 1e-16 / tiny (up to
+    # 7.7e-7 on the std-10 case below, measured against mpmath at 40 digits;
+    # this form: 2.3e-16). log1p of the other terms' sum keeps full precision; main() checks this form against torch.log_softmax to
     # 2e-15 (1 + |y|), i.e. rounding.
     m, idx = x.max(dim, keepdim=True)
     e = torch.exp(x - m)

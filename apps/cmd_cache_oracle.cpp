@@ -1,0 +1,90 @@
+// `auxft cache-oracle`: computes the oracle features of every image of a
+// YOLO dataset once, into the feature cache the Translator training reads
+// (data/oracle_cache.h, docs/oracle_cache.md). Resumable: run it again after
+// an interruption and it continues with the first unfinished shard.
+#include <cstdio>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "apps/command.h"
+#include "core/kernels/parallel.h"
+#include "data/oracle_cache.h"
+#include "nn/oracle.h"
+
+namespace auxft::apps {
+namespace {
+
+struct CacheOracleArgs {
+  std::string data, oracle = "builtin", weights, out, splits = "train,val", resize = "linear";
+  int imgsz = 672;
+  int batch = 1;
+  int64_t shard_size = 64;
+  int threads = 0;
+  bool overwrite = false;
+};
+
+std::vector<std::string> split_list(const std::string& s) {
+  std::vector<std::string> out;
+  std::stringstream ss(s);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+void run_cache_oracle(const CacheOracleArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  const std::vector<std::string> splits = split_list(a.splits);
+  if (splits.empty()) throw std::invalid_argument("--splits: no split named");
+  std::unique_ptr<nn::Oracle> oracle = nn::make_oracle(a.oracle, a.weights);
+  const nn::OracleInfo& info = oracle->info();
+
+  std::string root;
+  const std::vector<data::CacheImage> images = data::plan_cache_images(a.data, splits, &root);
+  data::CacheConfig cfg;
+  cfg.oracle = info;
+  cfg.imgsz = a.imgsz;
+  cfg.resize = a.resize;
+  cfg.shard_size = a.shard_size;
+  data::CacheWriteOptions opt;
+  opt.batch = a.batch;
+  opt.overwrite = a.overwrite;
+  opt.data_yaml = data::fs::weakly_canonical(a.data).string();
+  opt.data_root = root;
+  opt.splits = splits;
+  std::fprintf(stderr, "cache-oracle: %zu images (%s) -> %s\n  oracle %s (%s, %s input, %lld x %lld x %lld float16 per image)\n",
+               images.size(), a.splits.c_str(), a.out.c_str(), info.name.c_str(), info.output.c_str(),
+               info.normalisation.c_str(), static_cast<long long>(info.channels),
+               static_cast<long long>(a.imgsz / info.patch), static_cast<long long>(a.imgsz / info.patch));
+  const data::CacheWriteReport rep = data::write_oracle_cache(a.out, cfg, images, *oracle, opt);
+  std::fprintf(stderr, "cache-oracle: %s in %.1f s\n", rep.summary().c_str(), rep.seconds);
+}
+
+void setup_cache_oracle(CLI::App& root) {
+  auto args = std::make_shared<CacheOracleArgs>();
+  CLI::App* cmd = root.add_subcommand("cache-oracle", "Compute and cache oracle features (DINOv2 or built-in) of a dataset");
+  cmd->add_option("--data", args->data, "Dataset yaml (path, train, val, names)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--oracle", args->oracle, "dinov2-vits14 (training target), dinov2-vits14-eval, or builtin (no weights)")
+      ->capture_default_str();
+  cmd->add_option("--weights", args->weights,
+                  "DINOv2 safetensors (torch-hub or Hugging Face names; see scripts/convert_dinov2.py)");
+  cmd->add_option("--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14)")->capture_default_str();
+  cmd->add_option("--out", args->out, "Cache folder (created, or resumed when it exists)")->required();
+  cmd->add_option("--splits", args->splits, "Comma-separated splits of the yaml")->capture_default_str();
+  cmd->add_option("--batch", args->batch, "Images per oracle forward")->capture_default_str();
+  cmd->add_option("--shard-size", args->shard_size, "Images per shard file")->capture_default_str();
+  cmd->add_option("--resize", args->resize,
+                  "linear: as the training loader with augmentation; eval: INTER_AREA when shrinking")
+      ->capture_default_str();
+  cmd->add_flag("--overwrite", args->overwrite, "Replace a cache made with another configuration");
+  cmd->add_option("--threads", args->threads, "CPU threads (default: all)");
+  cmd->callback([args] { run_cache_oracle(*args); });
+}
+
+}  // namespace
+
+AUXFT_REGISTER_COMMAND(cache_oracle, setup_cache_oracle);
+
+}  // namespace auxft::apps

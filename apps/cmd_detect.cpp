@@ -1,0 +1,97 @@
+// auxft detect: run a YOLOv8 safetensors model on an image or a folder.
+//
+//   auxft detect --weights W.safetensors --source IMG|DIR [--imgsz 640]
+//                [--conf 0.25] [--iou 0.7] [--names names.yaml]
+//                [--out runs/detect/exp] [--exist-ok] [--save-raw FILE.npy]
+//
+// Per image, as ultralytics predict (spec 8, ecosystem 1.9): letterbox
+// (square imgsz by default, --rect for the minimal stride-32 rectangle),
+// BGR->RGB /255, eval-mode forward under no-grad, NMS (conf, iou, per class,
+// max_det), boxes scaled back to the image. Writes <out>/<image name> with
+// the boxes drawn, <out>/labels/<stem>.txt with "class cx cy w h conf"
+// (normalised) rows, and with --save-raw the head output [1, 4 + nc, N]
+// float32 (xywh in input pixels, class probabilities: the ONNX export's
+// layout). An unreadable image is reported and skipped; the rest go on.
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "apps/command.h"
+#include "core/kernels/parallel.h"
+#include "data/predict.h"
+#include "nn/yolo/yolov8_io.h"
+
+namespace auxft::apps {
+namespace {
+
+struct DetectArgs {
+  std::string weights, source, names, out = "runs/detect/exp", save_raw;
+  int imgsz = 640;
+  float conf = 0.25f, iou = 0.7f;
+  int max_det = 300;
+  bool exist_ok = false, rect = false, agnostic = false;
+  int threads = 0;
+};
+
+void run_detect(const DetectArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  nn::LoadedYoloV8 loaded = nn::load_yolov8(a.weights);
+  nn::YoloV8& model = *loaded.model;
+  data::PredictOptions opt;
+  opt.imgsz = a.imgsz;
+  opt.rect = a.rect;
+  opt.nms.conf = a.conf;
+  opt.nms.iou = a.iou;
+  opt.nms.max_det = a.max_det;
+  opt.nms.agnostic = a.agnostic;
+  opt.save_raw = a.save_raw;
+  // Names: --names, else the weights' metadata, else class<i>.
+  opt.names = !a.names.empty() ? data::read_names_yaml(a.names) : loaded.names;
+  for (auto c = static_cast<int64_t>(opt.names.size()); c < model.nc(); ++c) opt.names.push_back("class" + std::to_string(c));
+  const auto files = data::list_sources(a.source);
+  opt.out = data::next_run_dir(a.out, a.exist_ok);
+  std::printf("%s: %s nc=%lld, %zu image(s)\n", a.weights.c_str(), model.arch().c_str(),
+              static_cast<long long>(model.nc()), files.size());
+
+  const data::PredictSummary s = data::predict_files(model, files, opt);
+  if (s.done > 0)
+    std::printf("Speed: %.1fms preprocess, %.1fms inference, %.1fms postprocess per image at shape (1, 3, %lld, %lld)\n",
+                s.ms_pre / s.done, s.ms_inf / s.done, s.ms_post / s.done, static_cast<long long>(s.last_h),
+                static_cast<long long>(s.last_w));
+  std::printf("Results saved to %s\n%d labels saved to %s\n", opt.out.string().c_str(), s.done,
+              (opt.out / "labels").string().c_str());
+  if (!s.skipped.empty()) std::fprintf(stderr, "%zu unreadable image(s) skipped\n", s.skipped.size());
+  if (s.done == 0) throw std::runtime_error("no image could be read");
+}
+
+void setup_detect(CLI::App& root) {
+  auto args = std::make_shared<DetectArgs>();
+  CLI::App* cmd = root.add_subcommand("detect", "Detect objects with a YOLOv8 safetensors model (image or folder)");
+  cmd->add_option("--weights", args->weights, "Model weights (.safetensors, ultralytics names)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--source", args->source, "An image file or a folder of images")->required();
+  cmd->add_option("--imgsz", args->imgsz, "Network input size (square, multiple of 32)")->capture_default_str();
+  cmd->add_option("--conf", args->conf, "Confidence threshold (scores strictly above)")->capture_default_str();
+  cmd->add_option("--iou", args->iou, "NMS IoU threshold")->capture_default_str();
+  cmd->add_option("--max-det", args->max_det, "Maximum detections per image")->capture_default_str();
+  cmd->add_option("--names", args->names,
+                  "Class names: a yaml list/map, or a data.yaml with names: (default: the weights' "
+                  "auxft.names metadata, else class<i>)")
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--out", args->out, "Output folder (exp, exp2, ... when it exists)")->capture_default_str();
+  cmd->add_flag("--exist-ok", args->exist_ok, "Write into --out even if it exists");
+  cmd->add_option("--save-raw", args->save_raw,
+                  "Save the raw head output [1, 4+nc, N] float32 to FILE.npy (FILE_<stem>.npy per image for a folder)");
+  cmd->add_flag("--rect", args->rect, "Letterbox to the minimal stride-32 rectangle instead of the imgsz square");
+  cmd->add_flag("--agnostic-nms", args->agnostic, "Class-agnostic NMS");
+  cmd->add_option("--threads", args->threads, "CPU threads (default: all)");
+  cmd->callback([args] { run_detect(*args); });
+}
+
+}  // namespace
+
+AUXFT_REGISTER_COMMAND(detect, setup_detect);
+
+}  // namespace auxft::apps

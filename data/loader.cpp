@@ -1,0 +1,232 @@
+#include "data/loader.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+
+#include "data/image.h"
+#include "data/image_check.h"
+#include "data/seeding.h"
+
+namespace auxft::data {
+
+DataLoader::DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions opt, OracleFn oracle)
+    : ds_(std::move(dataset)), opt_(std::move(opt)), oracle_(std::move(oracle)) {
+  if (!ds_) throw std::invalid_argument("DataLoader: no dataset");
+  if (opt_.batch_size < 1 || opt_.imgsz < 1 || opt_.workers < 0)
+    throw std::invalid_argument("DataLoader: batch_size and imgsz must be >= 1, workers >= 0");
+  if (opt_.indices.empty()) {
+    base_.resize(ds_->size());
+    for (size_t i = 0; i < base_.size(); ++i) base_[i] = static_cast<int64_t>(i);
+  } else {
+    for (int64_t i : opt_.indices)
+      if (i < 0 || i >= static_cast<int64_t>(ds_->size()))
+        throw std::invalid_argument("DataLoader: index " + std::to_string(i) + " outside the dataset of " +
+                                    std::to_string(ds_->size()));
+    base_ = opt_.indices;
+  }
+  for (int t = 0; t < opt_.workers; ++t) workers_.emplace_back([this] { worker_loop(); });
+}
+
+DataLoader::~DataLoader() {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  for (auto& t : workers_) t.join();
+}
+
+int64_t DataLoader::batches_per_epoch() const {
+  const int64_t n = images(), b = opt_.batch_size;
+  return opt_.drop_last ? n / b : (n + b - 1) / b;
+}
+
+std::vector<int64_t> DataLoader::epoch_order(int64_t epoch) const {
+  std::vector<int64_t> order = base_;
+  if (opt_.shuffle) {
+    // Our own Fisher-Yates: std::shuffle's algorithm differs between libraries.
+    Generator g(mix_seed(opt_.seed ^ 0x5EED0DE5ull, static_cast<uint64_t>(epoch)));
+    for (size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[g.randint(i)]);
+  }
+  return order;
+}
+
+Batch DataLoader::build_batch(const std::vector<int64_t>& indices, int64_t epoch) const {
+  struct Item {
+    cv::Mat canvas;
+    std::vector<Box> boxes;
+    ImageInfo info;
+    Tensor target;
+  };
+  std::vector<Item> items;
+  items.reserve(indices.size());
+  const int S = opt_.imgsz;
+  const AugmentOptions& aug = opt_.augment;
+  for (int64_t idx : indices) {
+    const Sample& s = (*ds_)[static_cast<size_t>(idx)];
+    // check_image_file catches truncated files that libjpeg would decode
+    // with grey rows; read_image (data/image.h) reports undecodable ones.
+    std::string why = check_image_file(s.image);
+    cv::Mat img;
+    if (why.empty()) {
+      try {
+        img = read_image(s.image);
+      } catch (const std::exception& e) {
+        why = e.what();
+      }
+    } else {
+      why = s.image + ": " + why;
+    }
+    if (!why.empty()) {
+      std::lock_guard<std::mutex> lock(skip_mu_);
+      if (skipped_.insert(why).second) std::fprintf(stderr, "warning: %s (image skipped)\n", why.c_str());
+      continue;
+    }
+    Item it;
+    it.info.path = s.image;
+    it.info.index = idx;
+    it.info.letterbox.orig_w = img.cols;
+    it.info.letterbox.orig_h = img.rows;
+    it.canvas = letterbox_square(resize_long_side(img, S, aug.enabled), S, it.info.letterbox);
+    it.boxes = boxes_to_canvas(s.boxes, it.info.letterbox);
+    if (aug.enabled) {
+      // One generator per (seed, epoch, sample): the same draws whichever
+      // worker builds the batch. Draw order: HSV gains, then the flip.
+      Generator g(mix_seed(mix_seed(opt_.seed, static_cast<uint64_t>(epoch)), static_cast<uint64_t>(idx)));
+      hsv_jitter(it.canvas, aug.hsv_h, aug.hsv_s, aug.hsv_v, g);
+      if (g.uniform() < aug.fliplr) {
+        hflip_image(it.canvas);
+        hflip_boxes(it.boxes);
+        it.info.flipped = true;
+      }
+    }
+    if (oracle_) {
+      it.target = oracle_(idx, s);
+      if (!it.target.defined() || it.target.dim() != 3)
+        throw std::invalid_argument("DataLoader: oracle target of " + s.image + " must be [C, h, w], got " +
+                                    (it.target.defined() ? shape_str(it.target.shape()) : std::string("nothing")));
+      if (it.info.flipped) it.target = hflip_target(it.target);
+    }
+    items.push_back(std::move(it));
+  }
+
+  Batch b;
+  const int64_t B = static_cast<int64_t>(items.size());
+  if (B == 0) return b;
+  b.images = Tensor::empty({B, 3, S, S});
+  float* px = b.images.data<float>();
+  for (int64_t i = 0; i < B; ++i) {
+    Item& it = items[static_cast<size_t>(i)];
+    const Tensor chw = image_to_tensor(it.canvas);  // [1, 3, S, S] RGB / 255 (data/image.h)
+    std::memcpy(px + i * 3 * S * S, chw.data<float>(), sizeof(float) * 3 * S * S);
+    for (const Box& box : it.boxes) b.boxes.push_back({i, box.cls, box.cx, box.cy, box.w, box.h});
+    b.info.push_back(std::move(it.info));
+  }
+  if (oracle_) {
+    const Shape chw = items[0].target.shape();
+    const int64_t n = numel_of(chw);
+    b.oracle = Tensor::empty({B, chw[0], chw[1], chw[2]});
+    for (int64_t i = 0; i < B; ++i) {
+      const Tensor& t = items[static_cast<size_t>(i)].target;
+      if (t.shape() != chw)
+        throw std::invalid_argument("DataLoader: oracle targets differ in shape within a batch: " + shape_str(chw) +
+                                    " (" + items[0].info.path + ") vs " + shape_str(t.shape()) + " (" +
+                                    b.info[static_cast<size_t>(i)].path + ")");
+      const Tensor f = t.dtype() == DType::f32 ? (t.is_contiguous() ? t : t.contiguous_copy()) : t.to(DType::f32);
+      std::memcpy(b.oracle.data<float>() + i * n, f.data<float>(), static_cast<size_t>(n) * sizeof(float));
+    }
+  }
+  return b;
+}
+
+void DataLoader::start_epoch(int64_t epoch) {
+  std::vector<int64_t> order = epoch_order(epoch);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    ++generation_;
+    epoch_ = epoch;
+    order_ = std::move(order);
+    num_batches_ = batches_per_epoch();
+    next_job_ = consumed_ = 0;
+    ready_.clear();
+    error_ = nullptr;
+    started_ = true;
+  }
+  cv_.notify_all();
+}
+
+void DataLoader::worker_loop() {
+  const int64_t window = std::max({opt_.prefetch, opt_.workers, 1});
+  const int64_t B = opt_.batch_size;
+  std::unique_lock<std::mutex> lock(mu_);
+  for (;;) {
+    cv_.wait(lock, [&] { return stop_ || (started_ && next_job_ < num_batches_ && next_job_ < consumed_ + window); });
+    if (stop_) return;
+    const int64_t k = next_job_++;
+    const uint64_t gen = generation_;
+    const int64_t epoch = epoch_;
+    const auto first = order_.begin() + k * B;
+    const std::vector<int64_t> idx(first, first + std::min<int64_t>(B, static_cast<int64_t>(order_.size()) - k * B));
+    lock.unlock();
+    Batch batch;
+    std::exception_ptr err;
+    try {
+      batch = build_batch(idx, epoch);
+    } catch (...) {
+      err = std::current_exception();
+    }
+    lock.lock();
+    if (gen != generation_) continue;  // a restarted epoch: drop the stale batch
+    if (err && !error_) error_ = err;
+    ready_.emplace(k, std::move(batch));
+    cv_.notify_all();
+  }
+}
+
+bool DataLoader::next(Batch& out) {
+  bool started;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    started = started_;
+  }
+  if (!started) start_epoch(0);
+  std::unique_lock<std::mutex> lock(mu_);
+  for (;;) {
+    if (consumed_ >= num_batches_) return false;
+    const int64_t k = consumed_;
+    if (workers_.empty()) {
+      const int64_t B = opt_.batch_size;
+      const auto first = order_.begin() + k * B;
+      const std::vector<int64_t> idx(first, first + std::min<int64_t>(B, static_cast<int64_t>(order_.size()) - k * B));
+      const int64_t epoch = epoch_;
+      ++consumed_;
+      lock.unlock();
+      Batch b = build_batch(idx, epoch);
+      lock.lock();
+      if (b.size() == 0) continue;
+      out = std::move(b);
+      return true;
+    }
+    cv_.wait(lock, [&] { return error_ != nullptr || ready_.count(k) > 0; });
+    if (error_) {
+      std::exception_ptr e = error_;
+      error_ = nullptr;
+      std::rethrow_exception(e);
+    }
+    Batch b = std::move(ready_[k]);
+    ready_.erase(k);
+    ++consumed_;
+    cv_.notify_all();
+    if (b.size() == 0) continue;
+    out = std::move(b);
+    return true;
+  }
+}
+
+std::vector<std::string> DataLoader::skipped() const {
+  std::lock_guard<std::mutex> lock(skip_mu_);
+  return {skipped_.begin(), skipped_.end()};
+}
+
+}  // namespace auxft::data

@@ -1,0 +1,160 @@
+// The detection pipeline (see data/predict.h).
+#include "data/predict.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <chrono>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <stdexcept>
+
+#include "core/autograd/grad_mode.h"
+#include "core/npy.h"
+#include "data/files.h"
+#include "data/image.h"
+#include "data/letterbox.h"
+
+namespace auxft::data {
+namespace {
+using Clock = std::chrono::steady_clock;
+double ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
+
+// "2 persons, 1 bus" (ultralytics' verbose line, with a plain plural 's').
+std::string summary_line(const std::vector<nn::Detection>& dets, const std::vector<std::string>& names) {
+  std::map<int, int> count;
+  for (const auto& d : dets) ++count[d.cls];
+  std::string s;
+  for (const auto& [c, n] : count) {
+    const std::string name = c < static_cast<int>(names.size()) ? names[c] : "class" + std::to_string(c);
+    s += (s.empty() ? "" : ", ") + std::to_string(n) + " " + name + (n > 1 ? "s" : "");
+  }
+  return s.empty() ? "(no detections)" : s;
+}
+
+// Writes the annotated image under its own name, or as .jpg when OpenCV
+// cannot encode that extension.
+void write_annotated(const std::filesystem::path& dst, const cv::Mat& img) {
+  bool ok = false;
+  try {
+    ok = cv::imwrite(dst.string(), img);
+  } catch (const cv::Exception&) {
+  }
+  if (ok) return;
+  std::filesystem::path jpg = dst;
+  jpg.replace_extension(".jpg");
+  if (!cv::imwrite(jpg.string(), img)) throw std::runtime_error("cannot write " + jpg.string());
+}
+}  // namespace
+
+PredictSummary predict_files(nn::YoloV8& model, const std::vector<std::filesystem::path>& files,
+                             const PredictOptions& opt, std::FILE* log) {
+  if (opt.imgsz <= 0 || opt.imgsz % 32 != 0)
+    throw std::invalid_argument("predict: imgsz " + std::to_string(opt.imgsz) + " must be a positive multiple of 32");
+  model.eval();
+  std::filesystem::create_directories(opt.out / "labels");
+  LetterboxOptions lb;
+  lb.auto_rect = opt.rect;
+  PredictSummary sum;
+  for (size_t i = 0; i < files.size(); ++i) {
+    const std::string path = files[i].string();
+    const auto t0 = Clock::now();
+    cv::Mat img;
+    try {
+      img = read_image(path);
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "image %zu/%zu %s: skipped: %s\n", i + 1, files.size(), path.c_str(), e.what());
+      sum.skipped.push_back(path + ": " + e.what());
+      continue;
+    }
+    const Letterboxed boxed = letterbox(img, opt.imgsz, opt.imgsz, lb);
+    const Tensor x = image_to_tensor(boxed.image);
+    const auto t1 = Clock::now();
+    Tensor y;
+    {
+      NoGradGuard no_grad;
+      y = model.forward(x).y;
+    }
+    const auto t2 = Clock::now();
+    std::vector<nn::Detection> dets = nn::non_max_suppression(y, opt.nms)[0];
+    nn::scale_boxes(dets, x.size(2), x.size(3), img.rows, img.cols);
+
+    std::string txt;
+    for (const auto& d : dets) txt += nn::yolo_txt_line(d, img.rows, img.cols) + "\n";
+    write_file_atomic(opt.out / "labels" / (files[i].stem().string() + ".txt"), txt);
+    draw_detections(img, dets, opt.names);
+    write_annotated(opt.out / files[i].filename(), img);
+    if (!opt.save_raw.empty()) {
+      std::filesystem::path raw = opt.save_raw;
+      if (files.size() > 1)
+        raw = raw.parent_path() / (raw.stem().string() + "_" + files[i].stem().string() + ".npy");
+      if (raw.has_parent_path()) std::filesystem::create_directories(raw.parent_path());
+      save_npy(raw.string(), y);
+    }
+    const auto t3 = Clock::now();
+    sum.ms_pre += ms(t0, t1);
+    sum.ms_inf += ms(t1, t2);
+    sum.ms_post += ms(t2, t3);
+    sum.last_h = x.size(2);
+    sum.last_w = x.size(3);
+    ++sum.done;
+    if (log)
+      std::fprintf(log, "image %zu/%zu %s: %lldx%lld %s, %.1fms\n", i + 1, files.size(), path.c_str(),
+                   static_cast<long long>(x.size(2)), static_cast<long long>(x.size(3)),
+                   summary_line(dets, opt.names).c_str(), ms(t1, t2));
+  }
+  return sum;
+}
+
+std::vector<std::filesystem::path> list_sources(const std::string& source) {
+  const std::filesystem::path p(source);
+  if (std::filesystem::is_regular_file(p)) return {p};
+  if (!std::filesystem::is_directory(p)) throw std::runtime_error("source " + source + ": no such file or directory");
+  std::vector<std::filesystem::path> files;
+  for (const auto& e : std::filesystem::directory_iterator(p))
+    if (e.is_regular_file() && is_image_file(e.path())) files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  if (files.empty()) throw std::runtime_error("source " + source + ": no images found");
+  return files;
+}
+
+std::filesystem::path next_run_dir(const std::filesystem::path& base, bool exist_ok) {
+  if (exist_ok || !std::filesystem::exists(base)) return base;
+  for (int n = 2;; ++n) {
+    std::filesystem::path p = base;
+    p += std::to_string(n);
+    if (!std::filesystem::exists(p)) return p;
+  }
+}
+
+std::vector<std::string> read_names_yaml(const std::string& path) {
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(path);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("names file " + path + ": " + e.what());
+  }
+  const YAML::Node n = root.IsMap() && root["names"] ? root["names"] : root;
+  std::vector<std::string> names;
+  try {
+    if (n.IsSequence()) {
+      for (const auto& v : n) names.push_back(v.as<std::string>());
+    } else if (n.IsMap()) {
+      for (const auto& kv : n) {
+        const int id = kv.first.as<int>();
+        if (id < 0) throw std::runtime_error("negative class id");
+        if (static_cast<size_t>(id) >= names.size()) names.resize(static_cast<size_t>(id) + 1);
+        names[static_cast<size_t>(id)] = kv.second.as<std::string>();
+      }
+    } else {
+      throw std::runtime_error("expected a list or a map of class names (or a names: key)");
+    }
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error("names file " + path + ": " + e.what());
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error("names file " + path + ": " + e.what());
+  }
+  return names;
+}
+
+}  // namespace auxft::data

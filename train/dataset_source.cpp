@@ -1,0 +1,69 @@
+// make_batch_source: the trainer's view of a data.yaml split through the
+// multithreaded DataLoader (data/loader.h), with oracle targets read from
+// the oracle feature cache.
+#include <memory>
+#include <stdexcept>
+
+#include "data/loader.h"
+#include "data/yolo_dataset.h"
+#include "train/batch_source.h"
+#include "train/oracle_targets.h"
+#include "train/trainer.h"
+
+namespace auxft::train {
+namespace {
+
+class LoaderSource : public BatchSource {
+ public:
+  LoaderSource(std::shared_ptr<const data::YoloDataset> ds, data::LoaderOptions lo, data::OracleFn oracle)
+      : loader_(std::move(ds), std::move(lo), std::move(oracle)) {}
+  int64_t batches_per_epoch() const override { return cap_ > 0 ? std::min(cap_, loader_.batches_per_epoch()) : loader_.batches_per_epoch(); }
+  int64_t images() const override { return loader_.images(); }
+  void start_epoch(int64_t epoch) override {
+    loader_.start_epoch(epoch);
+    served_ = 0;
+  }
+  bool next(TrainBatch& b) override {
+    if (served_ >= batches_per_epoch()) return false;
+    data::Batch raw;
+    if (!loader_.next(raw)) return false;
+    ++served_;
+    b.images = raw.images;
+    b.oracle = raw.oracle;
+    b.targets.clear();
+    for (const data::BatchBox& x : raw.boxes) b.targets.push_back({x.batch_index, x.cls, x.cx, x.cy, x.w, x.h});
+    b.paths.clear();
+    for (const auto& i : raw.info) b.paths.push_back(i.path);
+    return true;
+  }
+  int64_t cap_ = 0;
+
+ private:
+  data::DataLoader loader_;
+  int64_t served_ = 0;
+};
+
+}  // namespace
+
+std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training) {
+  const data::DataYaml yaml = data::DataYaml::load(opt.data);
+  data::ScanOptions so;
+  so.prefix = split;
+  auto ds = std::make_shared<data::YoloDataset>(data::YoloDataset::from_yaml(yaml, split, so));
+  if (ds->empty()) throw std::runtime_error(opt.data + ": split '" + split + "' has no images");
+  data::LoaderOptions lo;
+  lo.imgsz = static_cast<int>(opt.imgsz);
+  lo.batch_size = static_cast<int>(opt.batch);
+  lo.shuffle = training;
+  lo.drop_last = false;
+  lo.seed = opt.seed;
+  lo.workers = static_cast<int>(opt.workers);
+  lo.augment.enabled = training && opt.augment;
+  data::OracleFn oracle;
+  if (opt.distill) oracle = make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);
+  auto src = std::make_unique<LoaderSource>(ds, lo, oracle);
+  if (training) src->cap_ = opt.max_batches;
+  return src;
+}
+
+}  // namespace auxft::train

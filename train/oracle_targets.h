@@ -1,0 +1,17 @@
+// The loader's oracle hook for training: looks every image of a split up in
+// the oracle feature cache and returns its target [C, h, w] (float32).
+// Throws naming the image when its entry is missing or stale, and naming the
+// cache when it was computed at another image size.
+#pragma once
+
+#include <string>
+
+#include "data/loader.h"
+#include "data/yolo_dataset.h"
+
+namespace auxft::train {
+
+data::OracleFn make_oracle_targets(const std::string& cache_dir, const data::YoloDataset& ds, const std::string& split,
+                                   int64_t imgsz);
+
+}  // namespace auxft::train
