@@ -40,6 +40,8 @@ void setup(CLI::App& root) {
   cmd->add_flag("--exist-ok", o->exist_ok, "reuse --out as it is");
   cmd->add_flag("--resume", o->resume, "continue the run in --out from its last completed epoch");
   cmd->add_option("--max-batches", o->max_batches, "cap batches per epoch (0 = all)")->capture_default_str();
+  cmd->add_option("--val-period", o->val_period, "validate every k epochs (and after the last)")
+      ->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_flag("!--no-augment", o->augment, "disable flip and HSV augmentation");
   cmd->callback([o, no_distill] {
     train::TrainOptions opt = *o;

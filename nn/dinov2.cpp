@@ -18,7 +18,9 @@
 #include "nn/dinov2.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "core/autograd/grad_mode.h"
@@ -118,6 +120,54 @@ void add_scaled_inplace(Tensor& x, const Tensor& y, const Tensor& gamma) {
   });
 }
 
+// exp for the softmax of attention scores (x <= 0 after the max shift), as
+// straight-line float code the compiler vectorizes: Cephes' expf (range
+// reduction by ln 2 in two parts, degree-6 polynomial), ~1 ulp; exp(x) for
+// x < -87.3 flushes to exp(-87.3) ~ 1e-38, which is 0 next to the max term 1.
+// Double keeps std::exp.
+inline float softmax_exp(float x) {
+  x = std::max(x, -87.3f);
+  const float n = std::floor(x * 1.44269504088896341f + 0.5f);
+  const float r = x - n * 0.693359375f + n * 2.12194440e-4f;
+  const float z = r * r;
+  const float p =
+      ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r + 4.1665795894e-2f) * r +
+         1.6666665459e-1f) * r + 5.0000001201e-1f) * z + r) + 1.0f;
+  return p * std::bit_cast<float>((static_cast<int32_t>(n) + 127) << 23);
+}
+inline double softmax_exp(double x) { return std::exp(x); }
+
+// In-place softmax of one row of n scores. Max and sum run in kLanes
+// independent lanes (so they vectorize) combined in a fixed order: the result
+// does not depend on anything but the row.
+template <typename T>
+void softmax_row(T* s, int64_t n) {
+  constexpr int64_t kLanes = 16;
+  const int64_t body = n / kLanes * kLanes;
+  T mx[kLanes];
+  for (int64_t l = 0; l < kLanes; ++l) mx[l] = -std::numeric_limits<T>::infinity();
+  for (int64_t j = 0; j < body; j += kLanes)
+    for (int64_t l = 0; l < kLanes; ++l) mx[l] = std::max(mx[l], s[j + l]);
+  T m = -std::numeric_limits<T>::infinity();
+  for (int64_t l = 0; l < kLanes; ++l) m = std::max(m, mx[l]);
+  for (int64_t j = body; j < n; ++j) m = std::max(m, s[j]);
+  T acc[kLanes] = {};
+  for (int64_t j = 0; j < body; j += kLanes)
+    for (int64_t l = 0; l < kLanes; ++l) {
+      const T e = softmax_exp(s[j + l] - m);
+      s[j + l] = e;
+      acc[l] += e;
+    }
+  double sum = 0.0;
+  for (int64_t l = 0; l < kLanes; ++l) sum += acc[l];
+  for (int64_t j = body; j < n; ++j) {
+    s[j] = softmax_exp(s[j] - m);
+    sum += s[j];
+  }
+  const T inv = static_cast<T>(1.0 / sum);
+  for (int64_t j = 0; j < n; ++j) s[j] *= inv;
+}
+
 // qkv (B*T, 3*H*Dh) rows [q heads | k heads | v heads] -> out (B*T, H*Dh), heads concatenated.
 template <typename T>
 void attention_forward(T* out, const T* qkv, int64_t B, int64_t Tn, int64_t H, int64_t Dh) {
@@ -133,17 +183,7 @@ void attention_forward(T* out, const T* qkv, int64_t B, int64_t Tn, int64_t H, i
       const T* k = base + D + h * Dh;
       const T* v = base + 2 * D + h * Dh;
       gemm<T>(false, true, rows, Tn, Dh, scale, q, ld, k, ld, T(0), S.data(), Tn);
-      for (int64_t r = 0; r < rows; ++r) {
-        T* s = S.data() + r * Tn;
-        const T m = *std::max_element(s, s + Tn);
-        double sum = 0.0;
-        for (int64_t j = 0; j < Tn; ++j) {
-          s[j] = std::exp(s[j] - m);
-          sum += s[j];
-        }
-        const T inv = static_cast<T>(1.0 / sum);
-        for (int64_t j = 0; j < Tn; ++j) s[j] *= inv;
-      }
+      for (int64_t r = 0; r < rows; ++r) softmax_row(S.data() + r * Tn, Tn);
       gemm<T>(false, false, rows, Dh, Tn, T(1), S.data(), Tn, v, ld, T(0), out + (b * Tn + r0) * D + h * Dh, D);
     }
   });

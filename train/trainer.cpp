@@ -133,6 +133,7 @@ void write_args_yaml(const fs::path& path, const TrainOptions& o) {
   e << YAML::Key << "warmup_iters" << YAML::Value << o.warmup_iters << YAML::Key << "ema" << YAML::Value << o.ema;
   e << YAML::Key << "grad_clip" << YAML::Value << o.grad_clip << YAML::Key << "val_iou" << YAML::Value << o.val_iou;
   e << YAML::Key << "seed" << YAML::Value << o.seed << YAML::Key << "augment" << YAML::Value << o.augment;
+  e << YAML::Key << "val_period" << YAML::Value << o.val_period;
   e << YAML::Key << "max_batches" << YAML::Value << o.max_batches << YAML::Key << "save_dir" << YAML::Value << o.out;
   e << YAML::EndMap;
   write_file_atomic(path, std::string(e.c_str()) + "\n");
@@ -288,6 +289,11 @@ void Run::train_epoch(int64_t epoch, EpochSummary& s) {
   const std::vector<Tensor> params = all_params(*optim_);
   for (int64_t it = 0; it < nb && train_src_->next(b); ++it) {
     optim_->zero_grad();
+    // A training forward updates the BN running statistics in place; keep a
+    // copy so that a NaN stop can save the state from before this batch.
+    nn::NamedTensors buffers = model_.yolo->named_buffers();
+    std::vector<Tensor> buffers_before;
+    for (const auto& kv : buffers) buffers_before.push_back(kv.second.clone());
     nn::YoloV8Output out = model_.yolo->forward(b.images);
     DetectionLossResult det = detection_loss(out.maps, b.targets, loss_cfg_);
     const double B = static_cast<double>(b.images.size(0));
@@ -305,7 +311,8 @@ void Run::train_epoch(int64_t epoch, EpochSummary& s) {
     double value = loss.item();
     if (opt_.loss_injection) value += opt_.loss_injection(epoch, it);
     if (!std::isfinite(value)) {
-      // The weights are still those before this step: keep them.
+      // The weights are still those before this step; restore the buffers too.
+      for (size_t i = 0; i < buffers.size(); ++i) buffers[i].second.copy_(buffers_before[i]);
       const fs::path nan_ckpt = dir_ / "weights" / "last.safetensors";
       save(nan_ckpt, epoch, true);
       bar.finish();
@@ -442,14 +449,22 @@ TrainResult Run::go() {
     EpochSummary s;
     s.epoch = epoch + 1;
     train_epoch(epoch, s);
-    validate(s);
+    const bool validated = (epoch + 1) % std::max<int64_t>(opt_.val_period, 1) == 0 || epoch + 1 == opt_.epochs;
+    if (validated) {
+      validate(s);
+    } else {  // not measured this epoch: NaN in results.csv, skipped by the plot
+      const double nan = std::nan("");
+      s.precision = s.recall = s.map50 = s.map50_95 = nan;
+      s.val_box = s.val_cls = s.val_dfl = s.val_distill = s.val_cos = nan;
+      s.fitness = -1;
+    }
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const auto& g = optim_->groups();
     csv.append({static_cast<double>(epoch + 1), elapsed, s.box, s.cls, s.dfl, s.distill, s.precision, s.recall,
                 s.map50, s.map50_95, s.val_box, s.val_cls, s.val_dfl, s.val_distill, s.val_cos, g[0].lr, g[1].lr,
                 g[2].lr});
     plot_results((dir_ / "results.png").string(), csv.columns(), csv.rows());
-    const bool improved = s.fitness > best_fitness_;
+    const bool improved = validated && s.fitness > best_fitness_;
     if (improved) best_fitness_ = s.fitness;
     save(dir_ / "weights" / "last.safetensors", epoch + 1, true);
     if (improved) save(dir_ / "weights" / "best.safetensors", epoch + 1, false);

@@ -49,6 +49,7 @@ struct TrainOptions {
   bool exist_ok = false;
   bool resume = false;
   int64_t max_batches = 0;         // > 0: cap the batches per epoch (smoke runs)
+  int64_t val_period = 1;          // validate every k epochs (and always after the last)
   bool augment = true;             // flip + HSV (oracle-consistent)
   // Test hook: a value added to the loss at (epoch, iteration), e.g. NaN.
   std::function<double(int64_t epoch, int64_t iter)> loss_injection;

@@ -24,6 +24,9 @@ template <typename T>
 using MutMap = Eigen::Map<RowMat<T>, Eigen::Unaligned, Eigen::OuterStride<>>;
 
 // C = alpha * a * b + beta * C for Eigen expressions a (M x K), b (K x N).
+// a and b are Maps or their .transpose(): Eigen's blas_traits see through
+// both (and through the scalar factor), so this is one call of its blocked
+// GEMM on the raw pointers, with no temporary.
 template <typename T, typename EA, typename EB>
 void eigen_product(const EA& a, const EB& b, T alpha, T beta, MutMap<T>& c) {
   if (beta == T(0)) {
@@ -110,6 +113,7 @@ const char* gemm_backend_name() {
 #undef AUXFT_STR2
 }
 
+// Reference: plain loops, double accumulation. Slow on purpose; tests only.
 template <typename T>
 void gemm_naive(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A, int64_t lda,
                 const T* B, int64_t ldb, T beta, T* C, int64_t ldc) {

@@ -11,7 +11,9 @@ namespace auxft {
 namespace {
 
 // Output columns ow whose input column ow*S - P + k lies in [0, W):
-// [ow_lo, ow_hi), clamped to [0, OW).
+// [ow_lo, ow_hi), clamped to [0, OW). Outside it the tap reads padding, so
+// each output row splits into zero-fill, copy (or strided gather), zero-fill
+// with no per-element bounds test.
 inline void valid_range(int64_t k, int64_t S, int64_t P, int64_t W, int64_t OW, int64_t& lo,
                         int64_t& hi) {
   // smallest ow with ow*S >= P - k
@@ -72,6 +74,9 @@ void im2col(const T* x, const ConvGeom& g, int64_t c0, int64_t c1, int64_t p0, i
   }
 }
 
+// The transpose of im2col, in the same loop order: for each col row (c, kh,
+// kw) and output row, add the in-image part back to the tap it came from.
+// Entries that read padding are dropped.
 template <typename T>
 void col2im(const T* col, const ConvGeom& g, int64_t c0, int64_t c1, int64_t p0, int64_t p1,
             int64_t ldcol, T* dx) {
@@ -120,6 +125,9 @@ struct WorkspaceSlots {
 
 }  // namespace
 
+// thread_local: OpenMP's worker threads persist across parallel regions, so
+// each keeps its buffers from one conv to the next (and from one training
+// step to the next); a thread's buffers are freed when it exits.
 void* thread_workspace_bytes(int slot, size_t bytes) {
   thread_local WorkspaceSlots ws;
   if (slot < 0 || slot >= WorkspaceSlots::kSlots) throw std::bad_alloc();

@@ -253,10 +253,13 @@ struct Conv2dNode : Node {
 Tensor conv2d(const Tensor& x_in, const Tensor& w_in, const Tensor& b_in, const Conv2dParams& p) {
   const char* op = "conv2d";
   if (!x_in.defined() || !w_in.defined()) shape_error(op, "input and weight must be defined");
-  const std::string shapes = "input " + shape_str(x_in.shape()) + ", weight " + shape_str(w_in.shape()) +
-                             (b_in.defined() ? ", bias " + shape_str(b_in.shape()) : "");
+  // Built only on the error paths.
+  auto shapes = [&] {
+    return "input " + shape_str(x_in.shape()) + ", weight " + shape_str(w_in.shape()) +
+           (b_in.defined() ? ", bias " + shape_str(b_in.shape()) : "");
+  };
   if (x_in.dim() != 4 || w_in.dim() != 4)
-    shape_error(op, "expected input (N,C,H,W) and weight (OC,C,KH,KW); got " + shapes);
+    shape_error(op, "expected input (N,C,H,W) and weight (OC,C,KH,KW); got " + shapes());
   if (x_in.dtype() != w_in.dtype() || (b_in.defined() && b_in.dtype() != x_in.dtype()))
     shape_error(op, std::string("dtype mismatch: input ") + dtype_name(x_in.dtype()) + ", weight " +
                         dtype_name(w_in.dtype()) +
@@ -264,17 +267,17 @@ Tensor conv2d(const Tensor& x_in, const Tensor& w_in, const Tensor& b_in, const 
   const int64_t N = x_in.size(0), C = x_in.size(1), H = x_in.size(2), W = x_in.size(3);
   const int64_t OC = w_in.size(0), KH = w_in.size(2), KW = w_in.size(3);
   if (w_in.size(1) != C)
-    shape_error(op, "weight expects " + std::to_string(w_in.size(1)) + " input channels; got " + shapes);
+    shape_error(op, "weight expects " + std::to_string(w_in.size(1)) + " input channels; got " + shapes());
   if (b_in.defined() && (b_in.dim() != 1 || b_in.size(0) != OC))
-    shape_error(op, "bias must be (" + std::to_string(OC) + "); got " + shapes);
+    shape_error(op, "bias must be (" + std::to_string(OC) + "); got " + shapes());
   const auto [SH, SW] = p.stride;
   const auto [PH, PW] = p.padding;
   if (SH < 1 || SW < 1 || PH < 0 || PW < 0)
     shape_error(op, "stride must be >= 1 and padding >= 0; got stride [" + std::to_string(SH) + ", " +
                         std::to_string(SW) + "], padding [" + std::to_string(PH) + ", " +
-                        std::to_string(PW) + "] for " + shapes);
+                        std::to_string(PW) + "] for " + shapes());
   if (KH < 1 || KW < 1 || C < 1 || OC < 1 || H + 2 * PH < KH || W + 2 * PW < KW)
-    shape_error(op, "kernel larger than the padded input (or an empty dim): " + shapes + ", padding [" +
+    shape_error(op, "kernel larger than the padded input (or an empty dim): " + shapes() + ", padding [" +
                         std::to_string(PH) + ", " + std::to_string(PW) + "]");
   ConvGeom g{C, H, W, KH, KW, SH, SW, PH, PW, (H + 2 * PH - KH) / SH + 1, (W + 2 * PW - KW) / SW + 1};
 

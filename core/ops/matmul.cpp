@@ -28,7 +28,8 @@ namespace auxft {
 
 namespace {
 
-// How the output batch maps to each operand's batch slices.
+// How the output batch maps to each operand's batch slices. Built once in
+// forward and kept by the node, so backward does no index arithmetic.
 struct BatchMap {
   Shape out_batch;              // broadcast batch shape
   std::vector<int64_t> a_slice;  // for each output batch entry: a's slice index
@@ -38,6 +39,7 @@ struct BatchMap {
   bool fold_b = false;  // b is one matrix shared by every batch entry and a is not broadcast
 };
 
+// as (..., M, K), bs (..., K, N): shapes already checked by matmul().
 BatchMap make_batch_map(const Shape& as, const Shape& bs) {
   BatchMap m;
   m.M = as[as.size() - 2];
@@ -54,6 +56,7 @@ BatchMap make_batch_map(const Shape& as, const Shape& bs) {
   // shape: 0 along broadcast dims.
   const Shape sa = broadcast_strides(a_batch, m.out_batch), sb = broadcast_strides(b_batch, m.out_batch);
   const int64_t rank = static_cast<int64_t>(m.out_batch.size());
+  // Walk the output batch in row-major order (odometer over idx).
   std::vector<int64_t> idx(rank, 0);
   for (int64_t e = 0; e < nb; ++e) {
     int64_t oa = 0, ob = 0;
@@ -68,11 +71,15 @@ BatchMap make_batch_map(const Shape& as, const Shape& bs) {
       idx[d] = 0;
     }
   }
+  // a's slices are then laid out exactly as the output's batch, so a is one
+  // (nb*M, K) row-major matrix and the whole product is a single GEMM.
   m.fold_b = m.b_slices == 1 && m.a_slices == nb;
   return m;
 }
 
-// out (nb, M, N) = a[a_slice] @ b[b_slice] for every batch entry.
+// out (nb, M, N) = a[a_slice] @ b[b_slice] for every batch entry. Slices
+// run in parallel with serial GEMMs; with one slice (or little work),
+// parallel_for runs inline and the GEMM splits across the threads itself.
 template <typename T>
 void matmul_forward(T* out, const T* a, const T* b, const BatchMap& m) {
   const int64_t M = m.M, K = m.K, N = m.N, nb = static_cast<int64_t>(m.a_slice.size());
@@ -96,6 +103,8 @@ std::vector<std::vector<int64_t>> group_by_slice(const std::vector<int64_t>& sli
 }
 
 // da (a_slices, M, K) += sum over each group of dout[e] @ b[b_slice[e]]^T.
+// Items are a's slices: each accumulates its group with beta = 1 GEMMs in
+// increasing e, so a broadcast a (one slice) gets a fixed-order sum.
 template <typename T>
 void matmul_backward_a(T* da, const T* dout, const T* b, const BatchMap& m) {
   const int64_t M = m.M, K = m.K, N = m.N, nb = static_cast<int64_t>(m.a_slice.size());
@@ -113,6 +122,7 @@ void matmul_backward_a(T* da, const T* dout, const T* b, const BatchMap& m) {
 }
 
 // db (b_slices, K, N) += sum over each group of a[a_slice[e]]^T @ dout[e].
+// Same scheme with b's slices as the items.
 template <typename T>
 void matmul_backward_b(T* db, const T* dout, const T* a, const BatchMap& m) {
   const int64_t M = m.M, K = m.K, N = m.N, nb = static_cast<int64_t>(m.a_slice.size());

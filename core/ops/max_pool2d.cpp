@@ -16,7 +16,13 @@
 // it the first column, is exactly the first maximum in row-major order, so
 // the tie rule (and the NaN rule) is unchanged; the cost drops from KH*KW to
 // KH+KW compares per output, which is what SPPF's three k5 s1 p2 pools need.
-// Planes (n, c) are independent: parallel over planes, no atomics.
+// Stride-1 pools (SPPF) run both passes over the whole plane as flat arrays
+// (long vector loops); strided ones row by row. On [16,128,21,21] k5 s1 p2
+// at 1 thread: 3.2 ns per output with indices (1.6 without) against 11.5 ns
+// for a direct 25-tap loop.
+// Planes (n, c) are independent: parallel over planes, no atomics; the
+// backward scatter of a plane is sequential, so overlapping windows that
+// share a winner add up in a fixed order.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -230,18 +236,22 @@ Tensor max_pool2d(const Tensor& x_in, const Pool2dParams& p) {
   const auto [KH, KW] = p.kernel;
   const auto [SH, SW] = p.stride;
   const auto [PH, PW] = p.padding;
-  const std::string desc = "input " + shape_str(x_in.shape()) + ", kernel [" + std::to_string(KH) + ", " +
-                           std::to_string(KW) + "], stride [" + std::to_string(SH) + ", " +
-                           std::to_string(SW) + "], padding [" + std::to_string(PH) + ", " +
-                           std::to_string(PW) + "]";
-  if (x_in.dim() != 4) shape_error(op, "expected input (N,C,H,W); got " + desc);
+  // Built only on the error paths (this op runs thousands of times per step).
+  auto desc = [&] {
+    return "input " + shape_str(x_in.shape()) + ", kernel [" + std::to_string(KH) + ", " + std::to_string(KW) +
+           "], stride [" + std::to_string(SH) + ", " + std::to_string(SW) + "], padding [" + std::to_string(PH) +
+           ", " + std::to_string(PW) + "]";
+  };
+  if (x_in.dim() != 4) shape_error(op, "expected input (N,C,H,W); got " + desc());
   if (KH < 1 || KW < 1 || SH < 1 || SW < 1 || PH < 0 || PW < 0)
-    shape_error(op, "kernel and stride must be >= 1, padding >= 0; got " + desc);
-  if (2 * PH > KH || 2 * PW > KW) shape_error(op, "padding must be at most half the kernel; got " + desc);
+    shape_error(op, "kernel and stride must be >= 1, padding >= 0; got " + desc());
+  // As torch: with more padding a window could lie entirely in the padding.
+  if (2 * PH > KH || 2 * PW > KW) shape_error(op, "padding must be at most half the kernel; got " + desc());
   const int64_t N = x_in.size(0), C = x_in.size(1), H = x_in.size(2), W = x_in.size(3);
-  if (H + 2 * PH < KH || W + 2 * PW < KW) shape_error(op, "kernel larger than the padded input: " + desc);
+  if (H + 2 * PH < KH || W + 2 * PW < KW) shape_error(op, "kernel larger than the padded input: " + desc());
+  // The passes keep in-plane indices as int32 (half the scratch traffic).
   if (H * W > std::numeric_limits<int32_t>::max())
-    shape_error(op, "planes above 2^31 elements are not supported: " + desc);
+    shape_error(op, "planes above 2^31 elements are not supported: " + desc());
   PoolGeom g{H, W, KH, KW, SH, SW, PH, PW, (H + 2 * PH - KH) / SH + 1, (W + 2 * PW - KW) / SW + 1};
 
   const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();

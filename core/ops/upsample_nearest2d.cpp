@@ -18,7 +18,9 @@ namespace auxft {
 
 namespace {
 
-// x (planes, H, W) -> out (planes, H*s, W*s).
+// x (planes, H, W) -> out (planes, H*s, W*s). Each input row is widened
+// once into the first of its s output rows, which is then copied s-1 times
+// (memcpy-speed; this op is bound by writing s^2 times its input).
 template <typename T>
 void upsample_nearest2d_forward(T* out, const T* x, int64_t planes, int64_t H, int64_t W, int64_t s) {
   const int64_t OW = W * s;
@@ -35,7 +37,9 @@ void upsample_nearest2d_forward(T* out, const T* x, int64_t planes, int64_t H, i
   });
 }
 
-// dx (planes, H, W) += block sums of dout (planes, H*s, W*s).
+// dx (planes, H, W) += block sums of dout (planes, H*s, W*s). Each dx
+// entry sums its s x s block row by row, then adds once into dx (which
+// already holds other consumers' contributions).
 template <typename T>
 void upsample_nearest2d_backward(T* dx, const T* dout, int64_t planes, int64_t H, int64_t W, int64_t s) {
   const int64_t OW = W * s;
@@ -56,6 +60,7 @@ void upsample_nearest2d_backward(T* dx, const T* dout, int64_t planes, int64_t H
   });
 }
 
+// Nothing saved but the geometry: the VJP does not depend on x.
 struct UpsampleNearest2dNode : Node {
   int64_t planes = 0, H = 0, W = 0, s = 1;
 

@@ -16,9 +16,12 @@
 // the same relative error < 1e-3 on every tensor.
 //
 // The Python script runs once per script version: its outputs are cached in
-// TempDir/auxft_yolov8_parity_<hash>, made in a private directory and renamed
-// into place, so the 8 ctest processes (even in parallel) share one run.
+// TempDir/auxft_yolov8_parity_<hash>, made under a file lock in a private
+// directory and renamed into place, so the 8 ctest processes (even in
+// parallel) share one run.
+#include <fcntl.h>
 #include <gtest/gtest.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -60,6 +63,17 @@ std::string reference_dir() {
     std::ostringstream name;
     name << "auxft_yolov8_parity_" << std::hex << std::hash<std::string>{}(text);
     const fs::path final_dir = fs::path(::testing::TempDir()) / name.str();
+    // One generator at a time: concurrent ctest processes wait here for the
+    // first one (two torch runs at once on 2 cores take 50x longer).
+    const std::string lock_path = final_dir.string() + ".lock";
+    const int lock_fd = ::open(lock_path.c_str(), O_CREAT | O_RDWR, 0644);
+    if (lock_fd >= 0) ::flock(lock_fd, LOCK_EX);
+    struct Unlock {
+      int fd;
+      ~Unlock() {
+        if (fd >= 0) ::close(fd);  // releases the flock
+      }
+    } unlock{lock_fd};
     if (fs::exists(final_dir / "DONE")) {
       dir = final_dir.string();
       return;

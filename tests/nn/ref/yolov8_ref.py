@@ -269,14 +269,18 @@ def sppf_min_gap(model, x):
     with torch.no_grad():
         model(x)
     h.remove()
-    t, gap = feats["x"], float("inf")
-    for k in (5, 9, 13):
-        for c in range(0, t.shape[1], 32):  # channel chunks keep the unfold small
-            part = t[:, c:c + 32]
-            unf = F.unfold(F.pad(part, (k // 2,) * 4, value=-float("inf")), k).view(1, part.shape[1], k * k, -1)
-            top = unf.topk(2, dim=2).values
-            gap = min(gap, float((top[:, :, 0] - top[:, :, 1]).min()))
-    return gap
+    return min(float(window_gap(feats["x"], k).min()) for k in (5, 9, 13))
+
+
+def window_gap(t, k):
+    """Largest minus second largest value in every k x k window (stride 1,
+    -inf padding k//2) of t [B, C, H, W], separably: the top two of each
+    row segment, then the top two of k such pairs."""
+    p = k // 2
+    rows = F.pad(t, (p, p, p, p), value=-float("inf")).unfold(3, k, 1).topk(2, dim=-1).values  # [B,C,H+2p,W,2]
+    cols = rows.unfold(2, k, 1)  # [B, C, H, W, 2, k]
+    top = cols.reshape(*cols.shape[:4], 2 * k).topk(2, dim=-1).values
+    return top[..., 0] - top[..., 1]
 
 
 MIN_POOL_GAP = 1e-5
@@ -290,7 +294,7 @@ BACKWARD = {("n", 80, 640), ("n", 31, 672), ("s", 80, 672), ("s", 31, 640)}
 
 
 def cmd_parity(out):
-    torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+    torch.set_num_threads(int(os.environ.get("AUXFT_REF_THREADS", "1")))
     os.makedirs(out, exist_ok=True)
     models = {}
     for si, (scale, nc, _) in enumerate(CASES):

@@ -1,0 +1,135 @@
+// The trainer end to end on a tiny data set: overfitting (the detector learns
+// 8 images, the Translator matches the oracle), bit-for-bit resume, and a
+// clean stop with a usable checkpoint on a NaN loss.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+
+#include "nn/safetensors.h"
+#include "tests/train/train_fixture.h"
+#include "train/trainer.h"
+
+namespace auxft::train {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Fixture {
+  fs::path dir;
+  std::string yaml, cache;
+};
+
+const Fixture& fixture(int n) {
+  static std::map<int, Fixture> made;
+  auto it = made.find(n);
+  if (it != made.end()) return it->second;
+  Fixture f;
+  f.dir = fs::path(::testing::TempDir()) / ("trainer_fixture_" + std::to_string(n) + "_" + std::to_string(::getpid()));
+  fs::remove_all(f.dir);
+  f.yaml = testing::make_shapes_dataset(f.dir / "data", n, 7);
+  f.cache = testing::cache_builtin_oracle(f.yaml, f.dir / "cache", 224);
+  return made.emplace(n, f).first->second;
+}
+
+TrainOptions small_run(const Fixture& f, const std::string& name) {
+  TrainOptions o;
+  o.data = f.yaml;
+  o.oracle_cache = f.cache;
+  o.imgsz = 224;
+  o.batch = 8;
+  o.workers = 1;
+  o.warmup_iters = 0;
+  o.out = (f.dir / "runs" / name).string();
+  o.exist_ok = true;
+  return o;
+}
+
+TEST(Trainer, overfits_eight_images_and_distills) {
+  const Fixture& f = fixture(8);
+  TrainOptions o = small_run(f, "overfit");
+  o.val_period = 10;
+  const char* e = std::getenv("AUXFT_OVERFIT_EPOCHS");
+  o.epochs = e ? std::atoi(e) : 150;
+  o.lr = 2e-3;
+  o.ema = "none";
+  o.augment = false;
+  TrainResult r = train(o);
+  const EpochSummary& last = r.epochs.back();
+  std::printf("overfit: %d epochs: mAP50 %.3f mAP50-95 %.3f cos(R1,O) %.3f\n", static_cast<int>(o.epochs), last.map50,
+              last.map50_95, last.val_cos);
+  EXPECT_GE(last.map50, 0.9);
+  EXPECT_GT(last.val_cos, 0.8);
+  EXPECT_TRUE(fs::exists(fs::path(r.run_dir) / "results.csv"));
+  EXPECT_TRUE(fs::exists(fs::path(r.run_dir) / "results.png"));
+  EXPECT_TRUE(fs::exists(r.best));
+}
+
+// Every tensor of two safetensors files, bitwise.
+void expect_same_tensors(const std::string& a, const std::string& b) {
+  nn::SafetensorsFile fa = nn::read_safetensors(a, DType::f64), fb = nn::read_safetensors(b, DType::f64);
+  ASSERT_EQ(fa.tensors.size(), fb.tensors.size());
+  for (size_t i = 0; i < fa.tensors.size(); ++i) {
+    ASSERT_EQ(fa.tensors[i].first, fb.tensors[i].first);
+    EXPECT_EQ(fa.tensors[i].second.to_vector(), fb.tensors[i].second.to_vector()) << fa.tensors[i].first;
+  }
+}
+
+TEST(Trainer, resume_continues_bit_for_bit) {
+  const Fixture& f = fixture(4);
+  TrainOptions o = small_run(f, "straight");
+  o.batch = 2;  // 2 iterations per epoch; augmentation and the blend EMA stay on
+  o.epochs = 2;
+  o.ema = "blend";
+  train(o);
+  TrainOptions a = small_run(f, "interrupted");
+  a.batch = 2;
+  a.epochs = 2;
+  a.ema = "blend";
+  // First run: stop after epoch 1 by making the second epoch fail before its first step.
+  a.loss_injection = [](int64_t epoch, int64_t) { return epoch == 1 ? std::nan("") : 0.0; };
+  EXPECT_THROW(train(a), std::runtime_error);
+  // The NaN stop re-saved epoch 1's state; resume from it.
+  a.loss_injection = nullptr;
+  a.resume = true;
+  train(a);
+  expect_same_tensors(f.dir / "runs" / "straight" / "weights" / "last.safetensors",
+                      f.dir / "runs" / "interrupted" / "weights" / "last.safetensors");
+  expect_same_tensors(f.dir / "runs" / "straight" / "weights" / "last_state.safetensors",
+                      f.dir / "runs" / "interrupted" / "weights" / "last_state.safetensors");
+  // Resuming a finished run is refused with the ultralytics wording.
+  try {
+    train(a);
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("nothing to resume"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Trainer, nan_loss_stops_with_a_usable_checkpoint) {
+  const Fixture& f = fixture(4);
+  TrainOptions o = small_run(f, "nan");
+  o.batch = 2;
+  o.epochs = 3;
+  o.loss_injection = [](int64_t epoch, int64_t iter) { return epoch == 0 && iter == 1 ? std::nan("") : 0.0; };
+  try {
+    train(o);
+    FAIL() << "training went on through a NaN loss";
+  } catch (const std::runtime_error& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("NaN"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("epoch 1, iteration 2"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("last.safetensors"), std::string::npos) << msg;
+  }
+  // The checkpoint holds finite weights (those after the one good step) and loads.
+  const std::string ckpt = (f.dir / "runs" / "nan" / "weights" / "last.safetensors").string();
+  nn::SafetensorsFile file = nn::read_safetensors(ckpt);
+  ASSERT_FALSE(file.tensors.empty());
+  for (const auto& [name, t] : file.tensors)
+    for (double v : t.to_vector()) ASSERT_TRUE(std::isfinite(v)) << name;
+  EXPECT_EQ(file.metadata.at("epoch"), "0");
+}
+
+}  // namespace
+}  // namespace auxft::train
