@@ -5,7 +5,8 @@
 //     the conv layers below reduce to (M = OC, N = OH*OW, K = C*KH*KW);
 //   - conv2d forward and backward (dx + dW; dW only for the RGB stem, whose
 //     input needs no gradient) GFLOP/s per layer at batch 1 and 4, and as a
-//     % of the 1024^3 sgemm rate at the same thread count;
+//     % of the 1024^3 sgemm rate at the same thread count, re-timed right
+//     before each conv run (paired; the machine is shared);
 //   - an aggregate line: total FLOPs / total time over the layers.
 // Each number is the median of several timed runs after a warm-up run.
 // Usage: bench_core [--quick]   (--quick: fewer runs, for smoke tests)
@@ -34,19 +35,21 @@ double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
 // Median seconds of g_runs calls of f after one warm-up call.
-double median_time(const std::function<void()>& f, const std::function<void()>& before = {}) {
-  if (before) before();
+double median_time(const std::function<void()>& f) {
   f();
   std::vector<double> t;
   for (int i = 0; i < g_runs; ++i) {
-    if (before) before();
     const double t0 = now_s();
     f();
     t.push_back(now_s() - t0);
   }
-  std::sort(t.begin(), t.end());
-  return t[t.size() / 2];
+  return median(t);
 }
 
 double sgemm_gflops(int64_t M, int64_t N, int64_t K) {
@@ -56,6 +59,49 @@ double sgemm_gflops(int64_t M, int64_t N, int64_t K) {
   float* pc = c.data<float>();
   const double t = median_time([&] { gemm<float>(false, false, M, N, K, 1.f, pa, K, pb, N, 0.f, pc, N); });
   return 2.0 * M * N * K / t / 1e9;
+}
+
+// The 1024^3 sgemm reference, re-timed right before every timed conv run:
+// this machine is shared, and a paired reference keeps "% of sgemm" about
+// the code rather than about what else was running at that second.
+struct SgemmRef {
+  Tensor a, b, c;
+  SgemmRef() {
+    Generator gen(2);
+    a = Tensor::randn({1024, 1024}, gen);
+    b = Tensor::randn({1024, 1024}, gen);
+    c = Tensor::empty({1024, 1024});
+  }
+  double gflops_once() const {
+    const double t0 = now_s();
+    gemm<float>(false, false, 1024, 1024, 1024, 1.f, a.data<float>(), 1024, b.data<float>(), 1024, 0.f,
+                c.data<float>(), 1024);
+    return 2.0 * 1024 * 1024 * 1024 / (now_s() - t0) / 1e9;
+  }
+};
+
+struct Paired {
+  double s;          // median seconds of the op
+  double ratio;      // median over runs of (op GFLOP/s) / (sgemm GFLOP/s just before)
+  double ref;        // median sgemm GFLOP/s over those runs
+};
+
+// before() runs untimed ahead of each call (e.g. recording the forward).
+Paired paired_time(const SgemmRef& ref, double flops, const std::function<void()>& f,
+                   const std::function<void()>& before = {}) {
+  if (before) before();
+  f();  // warm-up
+  std::vector<double> t, ratio, refs;
+  for (int i = 0; i < g_runs; ++i) {
+    const double r = ref.gflops_once();
+    if (before) before();
+    const double t0 = now_s();
+    f();
+    t.push_back(now_s() - t0);
+    refs.push_back(r);
+    ratio.push_back(flops / t.back() / 1e9 / r);
+  }
+  return {median(t), median(ratio), median(refs)};
 }
 
 struct ConvCase {
@@ -84,10 +130,11 @@ const ConvCase kCases[] = {
 };
 
 struct ConvTiming {
-  double fwd_flops, fwd_s, bwd_flops, bwd_s;
+  double fwd_flops, bwd_flops;
+  Paired fwd, bwd;
 };
 
-ConvTiming time_conv(const ConvCase& c, int64_t N) {
+ConvTiming time_conv(const SgemmRef& ref, const ConvCase& c, int64_t N) {
   Generator gen(7);
   const int64_t P = c.K / 2, OH = (c.HW + 2 * P - c.K) / c.S + 1;
   Tensor x = Tensor::randn({N, c.C, c.HW, c.HW}, gen);
@@ -96,29 +143,29 @@ ConvTiming time_conv(const ConvCase& c, int64_t N) {
   Conv2dParams p;
   p.stride = {c.S, c.S};
   p.padding = {P, P};
-  const double fwd_flops = 2.0 * N * c.OC * c.C * c.K * c.K * OH * OH;
   ConvTiming r{};
-  r.fwd_flops = fwd_flops;
+  r.fwd_flops = 2.0 * N * c.OC * c.C * c.K * c.K * OH * OH;
+  r.bwd_flops = r.fwd_flops * (c.input_grad ? 2.0 : 1.0);
   {
     NoGradGuard ng;
-    r.fwd_s = median_time([&] { Tensor y = conv2d(x, w, Tensor(), p); });
+    r.fwd = paired_time(ref, r.fwd_flops, [&] { Tensor y = conv2d(x, w, Tensor(), p); });
   }
-  // Backward: record a fresh forward before each timed backward.
+  // Backward (dx + dW as in training; the stem's image needs no dx): a
+  // fresh forward is recorded, untimed, before each timed backward.
   x.requires_grad_(c.input_grad);
   w.requires_grad_(true);
   Tensor y;
-  r.bwd_s = median_time([&] { y.backward(dout); },
-                        [&] {
-                          x.zero_grad();
-                          w.zero_grad();
-                          y = conv2d(x, w, Tensor(), p);
-                        });
-  r.bwd_flops = fwd_flops * (c.input_grad ? 2.0 : 1.0);
+  r.bwd = paired_time(ref, r.bwd_flops, [&] { y.backward(dout); },
+                      [&] {
+                        x.zero_grad();
+                        w.zero_grad();
+                        y = conv2d(x, w, Tensor(), p);
+                      });
   return r;
 }
 
-const char* pct(double part, double whole, char* buf) {
-  std::snprintf(buf, 16, "%.0f%%", 100.0 * part / whole);
+const char* pct(double ratio, char* buf) {
+  std::snprintf(buf, 16, "%.0f%%", 100.0 * ratio);
   return buf;
 }
 
@@ -126,10 +173,9 @@ void run_threads(int threads) {
   set_num_threads(threads);
   std::printf("\n## %d thread%s\n\n", threads, threads > 1 ? "s" : "");
   // ---- GEMM --------------------------------------------------------------
-  const double ref = sgemm_gflops(1024, 1024, 1024);
-  std::printf("| sgemm M x N x K | GFLOP/s |\n|---|---:|\n| 1024 x 1024 x 1024 | %.1f |\n", ref);
-  const int64_t gemm_shapes[][3] = {{32, 28224, 144}, {64, 7056, 576}, {128, 1764, 1152},
-                                    {256, 441, 2304}, {64, 7056, 128},  {384, 7056, 576}};
+  std::printf("| sgemm M x N x K (%d thr) | GFLOP/s |\n|---|---:|\n", threads);
+  const int64_t gemm_shapes[][3] = {{1024, 1024, 1024}, {32, 28224, 144}, {64, 7056, 576}, {128, 1764, 1152},
+                                    {256, 441, 2304},   {64, 7056, 128},  {384, 7056, 576}};
   for (auto& s : gemm_shapes)
     std::printf("| %lld x %lld x %lld | %.1f |\n", static_cast<long long>(s[0]), static_cast<long long>(s[1]),
                 static_cast<long long>(s[2]), sgemm_gflops(s[0], s[1], s[2]));
@@ -138,28 +184,36 @@ void run_threads(int threads) {
       "\n| conv2d (%d thr) | batch | fwd ms/img | fwd GFLOP/s | fwd %% sgemm | bwd ms/img | bwd GFLOP/s | bwd %% sgemm |\n"
       "|---|---:|---:|---:|---:|---:|---:|---:|\n",
       threads);
+  const SgemmRef ref;
   char b1[16], b2[16];
   for (int64_t N : {1, 4}) {
     double ff = 0, ft = 0, bf = 0, bt = 0, ffb = 0, ftb = 0;  // totals (and without the stem)
+    std::vector<double> refs;
     for (const ConvCase& c : kCases) {
-      const ConvTiming t = time_conv(c, N);
-      const double fg = t.fwd_flops / t.fwd_s / 1e9, bg = t.bwd_flops / t.bwd_s / 1e9;
+      const ConvTiming t = time_conv(ref, c, N);
+      const double fg = t.fwd_flops / t.fwd.s / 1e9, bg = t.bwd_flops / t.bwd.s / 1e9;
       std::printf("| %s | %lld | %.2f | %.1f | %s | %.2f | %.1f | %s |\n", c.name, static_cast<long long>(N),
-                  1e3 * t.fwd_s / N, fg, pct(fg, ref, b1), 1e3 * t.bwd_s / N, bg, pct(bg, ref, b2));
+                  1e3 * t.fwd.s / N, fg, pct(t.fwd.ratio, b1), 1e3 * t.bwd.s / N, bg, pct(t.bwd.ratio, b2));
       ff += t.fwd_flops;
-      ft += t.fwd_s;
+      ft += t.fwd.s;
       bf += t.bwd_flops;
-      bt += t.bwd_s;
+      bt += t.bwd.s;
       if (c.input_grad) {
         ffb += t.fwd_flops;
-        ftb += t.fwd_s;
+        ftb += t.fwd.s;
       }
+      refs.push_back(t.fwd.ref);
+      refs.push_back(t.bwd.ref);
     }
+    // Aggregates against the median of all the paired sgemm references.
+    const double r = median(refs);
     std::printf("| **aggregate, all layers** | %lld | %.2f | **%.1f** | **%s** | %.2f | **%.1f** | **%s** |\n",
-                static_cast<long long>(N), 1e3 * ft / N, ff / ft / 1e9, pct(ff / ft / 1e9, ref, b1),
-                1e3 * bt / N, bf / bt / 1e9, pct(bf / bt / 1e9, ref, b2));
+                static_cast<long long>(N), 1e3 * ft / N, ff / ft / 1e9, pct(ff / ft / 1e9 / r, b1), 1e3 * bt / N,
+                bf / bt / 1e9, pct(bf / bt / 1e9 / r, b2));
     std::printf("| aggregate fwd without the stem | %lld | %.2f | %.1f | %s | | | |\n", static_cast<long long>(N),
-                1e3 * ftb / N, ffb / ftb / 1e9, pct(ffb / ftb / 1e9, ref, b1));
+                1e3 * ftb / N, ffb / ftb / 1e9, pct(ffb / ftb / 1e9 / r, b1));
+    std::printf("| (paired sgemm 1024^3 reference, median) | %lld | | %.1f | 100%% | | | |\n",
+                static_cast<long long>(N), r);
   }
 }
 
@@ -170,6 +224,7 @@ int main(int argc, char** argv) {
   std::printf("# bench_core\n\nGEMM backend: %s. float32, median of %d timed runs after a warm-up.\n",
               gemm_backend_name(), g_runs);
   std::printf("conv FLOPs = 2*N*OC*C*KH*KW*OH*OW (fwd); bwd = dx + dW = 2x fwd (stem: dW only, 1x).\n");
+  std::printf("%% sgemm: median over runs of conv GFLOP/s / sgemm 1024^3 GFLOP/s timed just before it.\n");
   const double t0 = now_s();
   for (int threads : {2, 1}) run_threads(threads);
   std::printf("\n(total bench time %.1f s)\n", now_s() - t0);

@@ -14,6 +14,8 @@
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
+#include <utility>
 #include <functional>
 #include <vector>
 
@@ -35,16 +37,27 @@ double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+// Process CPU seconds (all threads): on a shared machine this tracks the
+// work done far better than the wall clock does.
+double cpu_s() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+double g_last_cpu = 0;  // CPU seconds of the median-wall run of the last median_time call
+
 double median_time(const std::function<void()>& f, int runs) {
   f();
-  std::vector<double> t;
+  std::vector<std::pair<double, double>> t;  // wall, cpu
   for (int i = 0; i < runs; ++i) {
-    const double t0 = now_s();
+    const double t0 = now_s(), c0 = cpu_s();
     f();
-    t.push_back(now_s() - t0);
+    t.emplace_back(now_s() - t0, cpu_s() - c0);
   }
   std::sort(t.begin(), t.end());
-  return t[t.size() / 2];
+  g_last_cpu = t[t.size() / 2].second;
+  return t[t.size() / 2].first;
 }
 
 // dinov2.md §6 FLOPs (2 x MACs) for a g x g grid.
@@ -68,19 +81,20 @@ int main(int argc, char** argv) {
   for (int64_t B : {1, 2}) {
     const Tensor x = Tensor::randn({B, 3, 672, 672}, gen);
     const double t = median_time([&] { model.forward_features(x, false); }, g_runs);
-    std::printf("dinov2-vits14 672x672 batch %lld: %.3f images/s (%.2f s/image, %.1f GFLOP/s of %.1f GFLOP/image)\n",
-                static_cast<long long>(B), B / t, t / B, gflop * B / t, gflop);
+    std::printf("dinov2-vits14 672x672 batch %lld: %.3f images/s (%.2f s/image wall, %.2f CPU-s/image; %.1f GFLOP/s "
+                "of %.1f GFLOP/image)\n",
+                static_cast<long long>(B), B / t, t / B, g_last_cpu / B, gflop * B / t, gflop);
   }
   {
     const Tensor u = Tensor::randn({2305, 1536}, gen), h = Tensor::randn({2305, 384}, gen);
     const Tensor w = Tensor::ones({384}), b = Tensor::zeros({384});
     const double tg = median_time([&] { gelu(u); }, g_runs);
     const double tl = median_time([&] { layer_norm(h, w, b, 1e-6); }, g_runs);
-    std::printf("  per 672 image, x12 blocks: gelu %.3f s, layer_norm x2 %.3f s\n", 12 * tg, 24 * tl);
+    std::printf("  per 672 image, x12 blocks, wall: gelu %.3f s, layer_norm x2 %.3f s\n", 12 * tg, 24 * tl);
   }
   nn::BuiltinOracle builtin;
   const Tensor x01 = Tensor::rand({1, 3, 672, 672}, gen);
   const double tb = median_time([&] { builtin.compute(x01); }, std::max(g_runs, 5));
-  std::printf("builtin oracle 672x672: %.1f ms/image\n", tb * 1e3);
+  std::printf("builtin oracle 672x672: %.1f ms/image wall, %.1f CPU-ms\n", tb * 1e3, g_last_cpu * 1e3);
   return 0;
 }

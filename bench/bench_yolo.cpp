@@ -43,6 +43,7 @@ double median_ms(int runs, const std::function<void()>& f) {
     t.push_back((now_s() - t0) * 1000.0);
   }
   std::sort(t.begin(), t.end());
+  if (t.size() > 1) std::fprintf(stderr, "  runs: best %.1f ms, median %.1f ms, worst %.1f ms\n", t.front(), t[t.size() / 2], t.back());
   return t[t.size() / 2];
 }
 

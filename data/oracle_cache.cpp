@@ -20,14 +20,22 @@ namespace auxft::data {
 using nlohmann::json;
 using namespace cache_format;
 
-std::string cache_key(const fs::path& image, const fs::path& root) {
+namespace {
+
+// cache_key with the root already canonical (the reader computes it once).
+std::string key_for(const fs::path& image, const fs::path& canonical_root) {
   const fs::path p = fs::weakly_canonical(fs::absolute(image));
-  if (!root.empty()) {
-    const fs::path r = fs::weakly_canonical(fs::absolute(root));
-    const fs::path rel = p.lexically_relative(r);
+  if (!canonical_root.empty()) {
+    const fs::path rel = p.lexically_relative(canonical_root);
     if (!rel.empty() && *rel.begin() != "..") return rel.generic_string();
   }
   return p.generic_string();
+}
+
+}  // namespace
+
+std::string cache_key(const fs::path& image, const fs::path& root) {
+  return key_for(image, root.empty() ? fs::path() : fs::weakly_canonical(fs::absolute(root)));
 }
 
 void file_stamp(const std::string& path, int64_t& size, int64_t& mtime_ns) {
@@ -50,6 +58,7 @@ struct OracleCache::Impl {
     ShardHeader header;
   };
   std::string dir, root;
+  fs::path canonical_root;
   CacheConfig cfg;
   int64_t C = 0, gh = 0, gw = 0, shard_size = 0;
   uint64_t entry_bytes = 0;
@@ -68,7 +77,7 @@ struct OracleCache::Impl {
   }
 
   int64_t find(const std::string& image) const {
-    const auto it = index.find(cache_key(image, root));
+    const auto it = index.find(key_for(image, canonical_root));
     return it == index.end() ? -1 : it->second;
   }
 
@@ -76,7 +85,7 @@ struct OracleCache::Impl {
   const uint16_t* entry(const std::string& image, bool check_stale) const {
     const int64_t i = find(image);
     if (i < 0)
-      fail(image, "no cached oracle features for this image (key '" + cache_key(image, root) +
+      fail(image, "no cached oracle features for this image (key '" + key_for(image, canonical_root) +
                       "'); run `auxft cache-oracle` on its dataset and split");
     const Entry& e = entries[static_cast<size_t>(i)];
     const Shard& s = shards[static_cast<size_t>(i / shard_size)];
@@ -136,6 +145,7 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
   } catch (const std::exception& e) {
     throw CacheError("oracle cache " + dir + ": malformed " + kManifest + ": " + e.what());
   }
+  m.canonical_root = m.root.empty() ? fs::path() : fs::weakly_canonical(fs::absolute(m.root));
   m.C = m.cfg.oracle.channels;
   m.shard_size = m.cfg.shard_size;
   m.entry_bytes = static_cast<uint64_t>(2 * m.C * m.gh * m.gw);

@@ -56,11 +56,18 @@ void parallel_items(int64_t n, int threads, const std::function<void(int64_t)>& 
   if (error) std::rethrow_exception(error);
 }
 
-void write_jpeg(const std::string& path, const cv::Mat& bgr, std::atomic<int64_t>& written) {
+std::string encode_jpeg(const cv::Mat& bgr) {
   std::vector<uint8_t> buf;
-  if (!cv::imencode(".jpg", bgr, buf, {cv::IMWRITE_JPEG_QUALITY, 92}))
-    data_error(path, 0, "JPEG encoding failed");
-  if (write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(buf.data()), buf.size()))) ++written;
+  if (!cv::imencode(".jpg", bgr, buf, {cv::IMWRITE_JPEG_QUALITY, 92})) throw DataError("synth: JPEG encoding failed");
+  return std::string(buf.begin(), buf.end());
+}
+
+void write_bytes(const std::string& path, const std::string& bytes, std::atomic<int64_t>& written) {
+  if (write_file_atomic(path, bytes)) ++written;
+}
+
+void write_jpeg(const std::string& path, const cv::Mat& bgr, std::atomic<int64_t>& written) {
+  write_bytes(path, encode_jpeg(bgr), written);
 }
 
 int target_id_of(const ClassRemap& remap, int cls) {

@@ -45,10 +45,13 @@ std::string labels_in(const std::vector<PlacedObject>& objs, const cv::Rect2d& c
   return text;
 }
 
-void write_sample(const std::string& dir, const std::string& stem, const cv::Mat& img, const std::string& labels,
-                  std::atomic<int64_t>& written) {
-  write_jpeg(dir + "/images/" + stem + ".jpg", img, written);
-  if (write_file_atomic(dir + "/labels/" + stem + ".txt", labels)) ++written;
+// An image (JPEG bytes) and its labels into each of the given folders.
+void write_sample(const std::vector<std::string>& dirs, const std::string& stem, const std::string& jpeg,
+                  const std::string& labels, std::atomic<int64_t>& written) {
+  for (const auto& dir : dirs) {
+    write_bytes(dir + "/images/" + stem + ".jpg", jpeg, written);
+    write_bytes(dir + "/labels/" + stem + ".txt", labels, written);
+  }
 }
 
 // A square crop around the target, about 2.2x its size, inside the frame.
@@ -87,7 +90,7 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
         continue;
       }
       apply_lighting(scene.image, Lighting::kNormal, g);
-      write_sample(dir + "/train", fine_name(fine) + "_" + std::to_string(k), scene.image,
+      write_sample({dir + "/train"}, fine_name(fine) + "_" + std::to_string(k), encode_jpeg(scene.image),
                    labels_in(scene.objects, cv::Rect2d(0, 0, w, h)), written);
       break;
     }
@@ -132,11 +135,10 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
         cv::Mat img = scene.image.clone();
         apply_lighting(img, light, gl);
         const std::string stem = fine_name(fine) + "_" + kSceneKinds[kind] + "_" + lname;
-        write_sample(dir + "/val_" + lname, stem, img, full_labels, written);
-        write_sample(dir + "/val", stem, img, full_labels, written);
-        const cv::Mat cropped = img(crop).clone();
-        write_sample(dir + "/val_crop_" + std::string(lname), stem, cropped, crop_labels, written);
-        write_sample(dir + "/val_crop", stem, cropped, crop_labels, written);
+        // val holds both lightings, val_crop both crops (POD's val_mode 0 and 3).
+        write_sample({dir + "/val_" + lname, dir + "/val"}, stem, encode_jpeg(img), full_labels, written);
+        write_sample({dir + "/val_crop_" + std::string(lname), dir + "/val_crop"}, stem,
+                     encode_jpeg(img(crop).clone()), crop_labels, written);
       }
       break;
     }

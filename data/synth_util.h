@@ -27,8 +27,11 @@ ScaleConfig scale_config(const std::string& scale);  // throws on an unknown sca
 // rethrows the first exception after all threads stop.
 void parallel_items(int64_t n, int threads, const std::function<void(int64_t)>& f);
 
-// JPEG (quality 92) written atomically; counts into `written` when the file
-// content changed.
+// JPEG (quality 92) bytes of an image.
+std::string encode_jpeg(const cv::Mat& bgr);
+// Bytes written atomically; counts into `written` when the file changed.
+void write_bytes(const std::string& path, const std::string& bytes, std::atomic<int64_t>& written);
+// encode_jpeg + write_bytes.
 void write_jpeg(const std::string& path, const cv::Mat& bgr, std::atomic<int64_t>& written);
 
 // The AuXFT target id of a synthetic class (via its first display name), or

@@ -8,7 +8,7 @@
 //
 // Attention, fused: per (image, head, block of kRowBlock query rows) one item
 //   S = (q_blk k^T) * 64^-0.5       (rows x T) in a per-thread scratch
-//   S = softmax over each row        (max-subtracted, sum in double)
+//   S = softmax over each row        (max-subtracted; vectorized exp, lane sums)
 //   out_blk = S v                    (rows x 64), written at the head's columns
 // so the (B, 6, T, T) score tensor (127.5 MB per image at 672) never exists and
 // each score tile is reused from cache. Items write disjoint outputs, each
@@ -121,25 +121,29 @@ void add_scaled_inplace(Tensor& x, const Tensor& y, const Tensor& gamma) {
 }
 
 // exp for the softmax of attention scores (x <= 0 after the max shift), as
-// straight-line float code the compiler vectorizes: Cephes' expf (range
-// reduction by ln 2 in two parts, degree-6 polynomial), ~1 ulp; exp(x) for
-// x < -87.3 flushes to exp(-87.3) ~ 1e-38, which is 0 next to the max term 1.
-// Double keeps std::exp.
+// branch-free float code the compiler vectorizes (std::exp stays scalar):
+// Cephes' expf, i.e. n = round(x / ln 2), r = x - n ln 2 in two parts, a
+// degree-6 polynomial for e^r, times 2^n built in the exponent bits. n comes
+// from the 1.5 * 2^23 rounding trick rather than a float -> int conversion,
+// which would keep the loop scalar under the default -ftrapping-math.
+// Max error 1.4 ulp on [-87, 0]; x < -87.3 gives exp(-87.3) ~ 1.2e-38 (no
+// subnormals), which is 0 next to the row's max term 1. Double keeps std::exp.
 inline float softmax_exp(float x) {
-  x = std::max(x, -87.3f);
-  const float n = std::floor(x * 1.44269504088896341f + 0.5f);
+  x = x < -87.3f ? -87.3f : x;
+  const float big = x * 1.44269504088896341f + 12582912.0f;
+  const float n = big - 12582912.0f;
   const float r = x - n * 0.693359375f + n * 2.12194440e-4f;
   const float z = r * r;
   const float p =
       ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r + 4.1665795894e-2f) * r +
          1.6666665459e-1f) * r + 5.0000001201e-1f) * z + r) + 1.0f;
-  return p * std::bit_cast<float>((static_cast<int32_t>(n) + 127) << 23);
+  return p * std::bit_cast<float>((std::bit_cast<int32_t>(big) - 0x4B400000 + 127) << 23);
 }
 inline double softmax_exp(double x) { return std::exp(x); }
 
 // In-place softmax of one row of n scores. Max and sum run in kLanes
 // independent lanes (so they vectorize) combined in a fixed order: the result
-// does not depend on anything but the row.
+// depends on nothing but the row.
 template <typename T>
 void softmax_row(T* s, int64_t n) {
   constexpr int64_t kLanes = 16;
@@ -151,19 +155,13 @@ void softmax_row(T* s, int64_t n) {
   T m = -std::numeric_limits<T>::infinity();
   for (int64_t l = 0; l < kLanes; ++l) m = std::max(m, mx[l]);
   for (int64_t j = body; j < n; ++j) m = std::max(m, s[j]);
+  for (int64_t j = 0; j < n; ++j) s[j] = softmax_exp(s[j] - m);
   T acc[kLanes] = {};
   for (int64_t j = 0; j < body; j += kLanes)
-    for (int64_t l = 0; l < kLanes; ++l) {
-      const T e = softmax_exp(s[j + l] - m);
-      s[j + l] = e;
-      acc[l] += e;
-    }
+    for (int64_t l = 0; l < kLanes; ++l) acc[l] += s[j + l];
   double sum = 0.0;
   for (int64_t l = 0; l < kLanes; ++l) sum += acc[l];
-  for (int64_t j = body; j < n; ++j) {
-    s[j] = softmax_exp(s[j] - m);
-    sum += s[j];
-  }
+  for (int64_t j = body; j < n; ++j) sum += s[j];
   const T inv = static_cast<T>(1.0 / sum);
   for (int64_t j = 0; j < n; ++j) s[j] *= inv;
 }

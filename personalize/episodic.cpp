@@ -136,7 +136,9 @@ EpisodicSummary run_episodes(const data::EvalSet& set, FeatureCache& cache, cons
       for (size_t k = 0; k < f.dets.size(); ++k) {
         const nn::Detection& d = f.dets[k];
         const int fine = learner->classify(f.det_vectors[k], d.cls);
-        if (fine == kNoFine) continue;  // unknown coarse class or fallback won: dropped by clean_predictions
+        ++r.detections;
+        if (fine == kNoFine) continue;
+        ++r.kept;  // unknown coarse class or fallback won: dropped by clean_predictions
         preds.push_back({to_xyxy(canvas_to_original({d.x1, d.y1, d.x2, d.y2}, f.lb)), d.conf, fine});
       }
       std::vector<train::Label> labels;
@@ -153,9 +155,10 @@ EpisodicSummary run_episodes(const data::EvalSet& set, FeatureCache& cache, cons
     r.accuracy = metrics.accuracy();
     sum.episodes.push_back(r);
     if (opt.log && ((e - opt.first_episode + 1) % 10 == 0 || e + 1 == opt.first_episode + opt.episodes))
-      std::fprintf(opt.log, "  episode %lld/%lld: mAP50-95 %.1f, acc %.1f (%lld images computed)\n",
+      std::fprintf(opt.log, "  episode %lld/%lld: mAP50-95 %.1f, acc %.1f, %lld/%lld detections labelled (%lld images computed)\n",
                    static_cast<long long>(e - opt.first_episode + 1), static_cast<long long>(opt.episodes), r.map50_95,
-                   r.accuracy, static_cast<long long>(cache.computed()));
+                   r.accuracy, static_cast<long long>(r.kept), static_cast<long long>(r.detections),
+                   static_cast<long long>(cache.computed()));
   }
   std::vector<double> a, b, c, d, g;
   for (const auto& r : sum.episodes) {

@@ -63,6 +63,7 @@ struct EpisodeResult {
   double map50_95 = 0, map50 = 0, accuracy = 0;
   double ms_enroll = 0, ms_query = 0;  // per support / query image
   int64_t support_images = 0, query_images = 0, prototypes = 0;
+  int64_t detections = 0, kept = 0;  // query detections, and those given a fine label
 };
 
 struct MeanStd {

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <map>
 
+#include "core/autograd/tape.h"
+#include "core/ops/ops.h"
 #include "nn/yolo/yolov8.h"
 
 namespace auxft::nn {
@@ -193,6 +195,24 @@ TEST(YoloV8Structure, mode_switch_reaches_every_module) {
   for (const auto& [n, mod] : m.named_modules()) EXPECT_FALSE(mod->is_training()) << n;
   m.train();
   for (const auto& [n, mod] : m.named_modules()) EXPECT_TRUE(mod->is_training()) << n;
+}
+
+TEST(YoloV8Structure, tape_nodes_carry_the_module_path) {
+  // R12: backward nodes name the module that made them (ultralytics paths).
+  YoloV8 m({'n', 4, 3, true});
+  Generator gen(2);
+  const YoloV8Output out = m.forward(Tensor::rand({1, 3, 64, 96}, gen));
+  ASSERT_EQ(out.maps.size(), 3u);
+  EXPECT_EQ(out.maps[0].shape(), (Shape{1, 68, 8, 12}));
+  EXPECT_EQ(out.maps[2].shape(), (Shape{1, 68, 2, 3}));
+  EXPECT_EQ(out.feats[1].shape(), (Shape{1, 128, 4, 6}));
+  EXPECT_FALSE(out.y.defined());  // training mode: raw maps only
+  const std::string dump = dump_graph(sum(out.maps[0]));
+  for (const char* line : {"model.2.m.0.cv1.conv  conv2d  core/ops/conv2d.cpp", "model.0.bn  batch_norm2d",
+                           "model.9.m  max_pool2d", "model.22.cv3.0.2  conv2d", "model.13  upsample_nearest2d",
+                           "model.14  concat", "model.2  split"})
+    EXPECT_NE(dump.find(line), std::string::npos) << line << " not in\n" << dump.substr(0, 2000);
+  EXPECT_THROW(m.forward(Tensor::zeros({1, 3, 64, 80})), std::invalid_argument);  // 80 is not a multiple of 32
 }
 
 }  // namespace

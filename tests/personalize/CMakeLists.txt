@@ -1,0 +1,6 @@
+file(GLOB PERSONALIZE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(PERSONALIZE_TEST_SOURCES)
+  add_executable(personalize_tests ${PERSONALIZE_TEST_SOURCES})
+  target_link_libraries(personalize_tests PRIVATE auxft_personalize auxft_gradcheck GTest::gtest_main)
+  gtest_discover_tests(personalize_tests PROPERTIES LABELS personalize ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
+endif()

@@ -1,0 +1,157 @@
+// The episodic evaluation end to end on the synthetic POD-layout set with a
+// small untrained model (class biases zeroed so that it detects plenty):
+// the episode structure (POD 5-shot = every support image, identical
+// episodes, std 0), the per-image cache, the feature dimensions, the
+// checkpoint loader, and the canvas <-> original box mapping.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "data/eval_sets.h"
+#include "data/synth.h"
+#include "nn/translator.h"
+#include "nn/yolo/yolov8.h"
+#include "personalize/auxft_model.h"
+#include "personalize/episodic.h"
+#include "personalize/image_input.h"
+#include "train/checkpoint.h"
+
+namespace auxft::personalize {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Fixture {
+  std::string pod, model;
+};
+
+// Built once per process: synthetic POD set + a checkpoint in the trainer's format.
+const Fixture& fixture() {
+  static const Fixture f = [] {
+    Fixture r;
+    const fs::path dir = fs::path(::testing::TempDir()) / ("pers_episodic_" + std::to_string(::getpid()));
+    data::SynthOptions so;
+    so.out = (dir / "synth").string();
+    so.quiet = true;
+    so.threads = 1;
+    so.train_images = so.val_images = so.test_images = 0;
+    r.pod = data::generate_synth(so).pod_dir;
+
+    nn::YoloV8Options yo;
+    yo.nc = 31;
+    yo.seed = 3;
+    nn::YoloV8 yolo(yo);
+    nn::TranslatorConfig tc;
+    const auto ch = yolo.feature_channels();
+    tc.in_channels = {ch[0], ch[1], ch[2]};
+    Generator gen(5);
+    nn::Translator tr(tc, &gen);
+    nn::NamedTensors all = yolo.state_dict();
+    for (auto& [k, t] : all)  // scores near 0.5 everywhere: many detections
+      if (k.find("model.22.cv3.") == 0 && k.find(".2.bias") != std::string::npos) t.fill_(0.0);
+    for (auto& kv : tr.state_dict()) all.push_back(kv);
+    train::Metadata meta{{"arch", "yolov8n"}, {"nc", "31"}, {"imgsz", "64"}, {"translator", "3x3"},
+                         {"resample", "reference"}, {"names", "a\nb"}};
+    r.model = (dir / "model.safetensors").string();
+    train::save_model_checkpoint(r.model, all, meta);
+    return r;
+  }();
+  return f;
+}
+
+TEST(Episodic, LoadsTheTrainerCheckpoint) {
+  const AuxftModel m = load_auxft_model(fixture().model);
+  EXPECT_EQ(m.yolo->nc(), 31);
+  ASSERT_TRUE(m.translator);
+  EXPECT_EQ(m.imgsz, 64);
+  EXPECT_EQ(m.names.size(), 31u);
+  EXPECT_EQ(m.names[1], "b");
+  EXPECT_EQ(m.names[2], "class2");
+  EXPECT_GT(m.num_parameters(true), m.num_parameters(false));
+}
+
+TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
+  AuxftModel m = load_auxft_model(fixture().model);
+  data::EvalSetOptions so;
+  so.kind = data::EvalSetKind::kPOD;
+  so.root = fixture().pod;
+  so.support = 5;
+  so.scan.quiet = true;
+  const data::EvalSet set = data::EvalSet::open(so);
+  FeatureExtractor fx(m, {});
+  EXPECT_EQ(fx.dim(), 384);
+  FeatureCache cache(fx, 64, query_nms_options());
+  EpisodicOptions eo;
+  eo.episodes = 3;
+  const EpisodicSummary s = run_episodes(set, cache, eo);
+  ASSERT_EQ(s.episodes.size(), 3u);
+  const EpisodeResult& e0 = s.episodes[0];
+  EXPECT_EQ(e0.support_images, static_cast<int64_t>(set.support_set()->size()));  // all 5 of every instance
+  EXPECT_EQ(e0.query_images, static_cast<int64_t>(set.query_set()->size()));
+  EXPECT_EQ(e0.prototypes, static_cast<int64_t>(set.meta().fine_names.size()));
+  EXPECT_GT(e0.detections, 0);
+  EXPECT_LE(e0.detections, 300 * e0.query_images);
+  EXPECT_DOUBLE_EQ(s.map50_95.std, 0.0);
+  EXPECT_DOUBLE_EQ(s.accuracy.std, 0.0);
+  EXPECT_GE(s.map50_95.mean, 0.0);
+  EXPECT_LE(s.map50_95.mean, 100.0);
+  // Each image went through the network once for the three episodes.
+  EXPECT_EQ(cache.computed(), e0.support_images + e0.query_images);
+}
+
+TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
+  AuxftModel m = load_auxft_model(fixture().model);
+  data::EvalSetOptions so;
+  so.kind = data::EvalSetKind::kPOD;
+  so.root = fixture().pod;
+  so.support = 1;
+  so.scan.quiet = true;
+  const data::EvalSet set = data::EvalSet::open(so);
+  for (const auto& [kind, dim] : {std::pair{FeatureKind::last, 256}, std::pair{FeatureKind::concat, 448}}) {
+    FeatureOptions fo;
+    fo.kind = kind;
+    FeatureExtractor fx(m, fo);
+    EXPECT_EQ(fx.dim(), dim);
+    FeatureCache cache(fx, 64, query_nms_options());
+    EpisodicOptions eo;
+    eo.episodes = 2;
+    eo.learner = "protonet-l2";
+    const EpisodicSummary s = run_episodes(set, cache, eo);
+    EXPECT_EQ(s.episodes[0].support_images, static_cast<int64_t>(set.meta().fine_names.size()));
+    EXPECT_EQ(s.episodes[0].prototypes, static_cast<int64_t>(set.meta().fine_names.size()));
+    // Flat protonet: every detection gets a fine label.
+    EXPECT_EQ(s.episodes[0].kept, s.episodes[0].detections);
+  }
+  FeatureOptions fo;
+  fo.kind = FeatureKind::oracle_single;
+  EXPECT_THROW(FeatureExtractor(m, fo), std::invalid_argument);  // needs an oracle
+}
+
+TEST(Episodic, CanvasOriginalRoundTrip) {
+  // A 100 x 50 (w x h) image on a 64 canvas: resized 64 x 32, top pad 16.
+  cv::Mat img(50, 100, CV_8UC3, cv::Scalar(10, 20, 30));
+  const PreparedImage p = prepare_image(img, 64);
+  EXPECT_EQ(p.lb.resized_w, 64);
+  EXPECT_EQ(p.lb.resized_h, 32);
+  EXPECT_EQ(p.lb.top, 16);
+  const data::Box b{0, 0.5f, 0.5f, 0.4f, 0.2f};  // original pixels (30, 20)-(70, 30)
+  const PixelBox c = label_to_canvas(b, p.lb);
+  EXPECT_NEAR(c.x0, 19.2, 1e-4);
+  EXPECT_NEAR(c.y0, 16 + 12.8, 1e-4);
+  const PixelBox o = canvas_to_original(c, p.lb);
+  EXPECT_NEAR(o.x0, 30, 1e-4);
+  EXPECT_NEAR(o.y0, 20, 1e-4);
+  EXPECT_NEAR(o.x1, 70, 1e-4);
+  EXPECT_NEAR(o.y1, 30, 1e-4);
+  const PixelBox back = original_to_canvas(o, p.lb);
+  EXPECT_NEAR(back.x1, c.x1, 1e-4);
+  // Clipping to the image.
+  const PixelBox clipped = canvas_to_original({-5, 0, 70, 64}, p.lb);
+  EXPECT_FLOAT_EQ(clipped.x0, 0);
+  EXPECT_FLOAT_EQ(clipped.y0, 0);
+  EXPECT_FLOAT_EQ(clipped.x1, 100);
+  EXPECT_FLOAT_EQ(clipped.y1, 50);
+}
+
+}  // namespace
+}  // namespace auxft::personalize
