@@ -51,9 +51,7 @@ void run_fewshot(const FewshotArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   pz::AuxftModel model = pz::load_auxft_model(a.model);
   const int imgsz = a.imgsz > 0 ? a.imgsz : static_cast<int>(model.imgsz);
-  if (imgsz % 32 != 0 || imgsz % model.oracle_patch != 0)
-    throw std::invalid_argument("--imgsz " + std::to_string(imgsz) + " must be a multiple of 32 and of the oracle patch " +
-                                std::to_string(model.oracle_patch));
+  if (imgsz % 32 != 0) throw std::invalid_argument("--imgsz " + std::to_string(imgsz) + " must be a multiple of 32");
 
   data::EvalSetOptions so;
   std::string root = a.root;

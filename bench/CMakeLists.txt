@@ -8,3 +8,7 @@ target_link_libraries(bench_oracle PRIVATE auxft_nn)
 add_executable(bench_yolo bench_yolo.cpp)
 target_link_libraries(bench_yolo PRIVATE auxft_nn)
 target_compile_definitions(bench_yolo PRIVATE AUXFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# bench_train: a training step (forward + backward + Adam) ms/image with and without the Translator, next to PyTorch.
+add_executable(bench_train bench_train.cpp)
+target_link_libraries(bench_train PRIVATE auxft_train)
+target_compile_definitions(bench_train PRIVATE AUXFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -9,7 +9,10 @@
 //     before each conv run (paired; the machine is shared);
 //   - an aggregate line: total FLOPs / total time over the layers.
 // Each number is the median of several timed runs after a warm-up run.
-// Usage: bench_core [--quick]   (--quick: fewer runs, for smoke tests)
+// Usage: bench_core [--quick]   (--quick: 2 timed runs instead of 7)
+// On a shared machine, give it the CPUs first (see docs/performance.md):
+//   setsid sh -c 'echo -20 > /proc/self/autogroup; exec build/bench/bench_core'
+// otherwise a 2-thread wall-clock run mostly measures the other users.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -35,6 +38,12 @@ double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
+double time_once(const std::function<void()>& f) {
+  const double t0 = now_s();
+  f();
+  return now_s() - t0;
+}
+
 double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v[v.size() / 2];
@@ -44,11 +53,7 @@ double median(std::vector<double> v) {
 double median_time(const std::function<void()>& f) {
   f();
   std::vector<double> t;
-  for (int i = 0; i < g_runs; ++i) {
-    const double t0 = now_s();
-    f();
-    t.push_back(now_s() - t0);
-  }
+  for (int i = 0; i < g_runs; ++i) t.push_back(time_once(f));
   return median(t);
 }
 
@@ -73,10 +78,11 @@ struct SgemmRef {
     c = Tensor::empty({1024, 1024});
   }
   double gflops_once() const {
-    const double t0 = now_s();
-    gemm<float>(false, false, 1024, 1024, 1024, 1.f, a.data<float>(), 1024, b.data<float>(), 1024, 0.f,
-                c.data<float>(), 1024);
-    return 2.0 * 1024 * 1024 * 1024 / (now_s() - t0) / 1e9;
+    const double t = time_once([&] {
+      gemm<float>(false, false, 1024, 1024, 1024, 1.f, a.data<float>(), 1024, b.data<float>(), 1024, 0.f,
+                  c.data<float>(), 1024);
+    });
+    return 2.0 * 1024 * 1024 * 1024 / t / 1e9;
   }
 };
 
@@ -95,9 +101,7 @@ Paired paired_time(const SgemmRef& ref, double flops, const std::function<void()
   for (int i = 0; i < g_runs; ++i) {
     const double r = ref.gflops_once();
     if (before) before();
-    const double t0 = now_s();
-    f();
-    t.push_back(now_s() - t0);
+    t.push_back(time_once(f));
     refs.push_back(r);
     ratio.push_back(flops / t.back() / 1e9 / r);
   }
@@ -164,6 +168,19 @@ ConvTiming time_conv(const SgemmRef& ref, const ConvCase& c, int64_t N) {
   return r;
 }
 
+// /proc/loadavg's first three fields: how busy the (shared) machine was.
+std::string load_average() {
+  std::FILE* f = std::fopen("/proc/loadavg", "r");
+  if (!f) return "n/a";
+  char buf[128] = {};
+  const size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+  std::fclose(f);
+  std::string s(buf, n);
+  size_t end = 0;
+  for (int field = 0; field < 3 && end != std::string::npos; ++field) end = s.find(' ', end + (field ? 1 : 0));
+  return s.substr(0, end);
+}
+
 const char* pct(double ratio, char* buf) {
   std::snprintf(buf, 16, "%.0f%%", 100.0 * ratio);
   return buf;
@@ -220,13 +237,21 @@ void run_threads(int threads) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc > 1 && std::strcmp(argv[1], "--quick") == 0) g_runs = 2;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strcmp(argv[i], "--quick") == 0) {
+      g_runs = 2;
+    } else {
+      std::fprintf(stderr, "usage: bench_core [--quick]\n");
+      return 2;
+    }
+  }
   std::printf("# bench_core\n\nGEMM backend: %s. float32, median of %d timed runs after a warm-up.\n",
               gemm_backend_name(), g_runs);
+  std::printf("Wall clock. Load average at start: %s\n", load_average().c_str());
   std::printf("conv FLOPs = 2*N*OC*C*KH*KW*OH*OW (fwd); bwd = dx + dW = 2x fwd (stem: dW only, 1x).\n");
   std::printf("%% sgemm: median over runs of conv GFLOP/s / sgemm 1024^3 GFLOP/s timed just before it.\n");
   const double t0 = now_s();
   for (int threads : {2, 1}) run_threads(threads);
-  std::printf("\n(total bench time %.1f s)\n", now_s() - t0);
+  std::printf("\n(total bench time %.1f s; load average at end: %s)\n", now_s() - t0, load_average().c_str());
   return 0;
 }

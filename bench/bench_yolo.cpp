@@ -9,6 +9,7 @@
 // our own torch YOLOv8, torch.set_num_threads(n), no_grad, oneDNN on), run
 // as a subprocess with OPENBLAS_NUM_THREADS=n / OMP_NUM_THREADS=n and
 // LD_PRELOAD=libtcmalloc_minimal.so.4 when present, and the ratio ours/torch.
+// Both run with OMP_WAIT_POLICY=PASSIVE unless it is set (see main).
 //
 // Usage: bench_yolo [--scale n] [--iters 5] [--train-iters 3] [--threads 1,2]
 //                   [--no-torch] [--python /usr/bin/python3] [--quick]
@@ -21,6 +22,8 @@
 #include <functional>
 #include <string>
 #include <vector>
+
+#include <unistd.h>
 
 #include "core/autograd/grad_mode.h"
 #include "core/autograd/tape.h"
@@ -122,6 +125,14 @@ std::string ratio(double a, double b) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  // libgomp reads OMP_WAIT_POLICY before main; its default spins idle threads,
+  // which on a shared 2-core machine makes 2-thread timings meaningless (for
+  // torch too, which inherits the variable). Unless the user chose, re-run
+  // ourselves with PASSIVE, as apps/main.cpp does.
+  if (!std::getenv("OMP_WAIT_POLICY")) {
+    setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
+    execv("/proc/self/exe", argv);  // returns only on failure: then carry on
+  }
   char scale = 'n';
   int iters = 5, train_iters = 3;
   bool torch = true;
@@ -156,6 +167,7 @@ int main(int argc, char** argv) {
       return a == "--help" || a == "-h" ? 0 : 2;
     }
   }
+  std::printf("OMP_WAIT_POLICY=%s\n", std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "(default)");
   std::printf("YOLOv8%c nc=80; eval: forward ms/image at 640, batch 1; train: forward+backward ms/image at 672, "
               "batch 4; median of %d / %d runs\n",
               scale, iters, train_iters);

@@ -137,7 +137,7 @@ inline float softmax_exp(float x) {
   const float p =
       ((((((1.9875691500e-4f * r + 1.3981999507e-3f) * r + 8.3334519073e-3f) * r + 4.1665795894e-2f) * r +
          1.6666665459e-1f) * r + 5.0000001201e-1f) * z + r) + 1.0f;
-  return p * std::bit_cast<float>((std::bit_cast<int32_t>(big) - 0x4B400000 + 127) << 23);
+  return p * std::bit_cast<float>((std::bit_cast<uint32_t>(big) - 0x4B400000u + 127u) << 23);
 }
 inline double softmax_exp(double x) { return std::exp(x); }
 

@@ -72,21 +72,30 @@ inline void soft_bin(double* hist, int bins, double u, double w) {
   hist[b] += w * f;
 }
 
-// One image's planes with clamped (edge-replicate) access.
+// One image: its RGB planes, and the intensity I = (R+G+B)/3 precomputed on
+// a 1-pixel edge-replicated border, so the gradient and LBP neighbours are
+// plain loads.
 struct Planes {
   const float* r;
   const float* g;
   const float* b;
+  const double* I;  // (H+2) x (W+2), I[(y+1)*(W+2) + (x+1)] for y in [-1, H], x in [-1, W]
   int64_t H, W;
-  float at(const float* p, int64_t y, int64_t x) const {
-    y = std::clamp<int64_t>(y, 0, H - 1);
-    x = std::clamp<int64_t>(x, 0, W - 1);
-    return p[y * W + x];
-  }
-  double intensity(int64_t y, int64_t x) const {
-    return (static_cast<double>(at(r, y, x)) + at(g, y, x) + at(b, y, x)) / 3.0;
-  }
+  double intensity(int64_t y, int64_t x) const { return I[(y + 1) * (W + 2) + (x + 1)]; }
 };
+
+// Fills the padded intensity plane of one image (row-parallel).
+void intensity_plane(const float* r, const float* g, const float* b, int64_t H, int64_t W, double* I) {
+  parallel_for(H + 2, (W + 2) * 4, [&](int64_t lo, int64_t hi) {
+    for (int64_t yy = lo; yy < hi; ++yy) {
+      const int64_t y = std::clamp<int64_t>(yy - 1, 0, H - 1);
+      for (int64_t xx = 0; xx < W + 2; ++xx) {
+        const int64_t x = std::clamp<int64_t>(xx - 1, 0, W - 1), i = y * W + x;
+        I[yy * (W + 2) + xx] = (static_cast<double>(r[i]) + g[i] + b[i]) / 3.0;
+      }
+    }
+  });
+}
 
 // The 39 local descriptors of the cell whose top-left pixel is (y0, x0).
 void describe_cell(const Planes& im, int64_t y0, int64_t x0, int64_t p, double* f) {
@@ -179,11 +188,17 @@ void BuiltinOracle::describe(const Tensor& images_in, std::vector<float>& raw) c
   const float* px = images.data<float>();
   // Local descriptors, one item per row of cells.
   std::vector<double> local(static_cast<size_t>(B * N * kLocal));
-  parallel_for(B * gh, gw * kPatch * kPatch * 200, [&](int64_t lo, int64_t hi) {
+  const int64_t plane = (H + 2) * (W + 2);
+  std::vector<double> intensity(static_cast<size_t>(B * plane));
+  for (int64_t b = 0; b < B; ++b) {
+    const float* base = px + b * 3 * H * W;
+    intensity_plane(base, base + H * W, base + 2 * H * W, H, W, intensity.data() + b * plane);
+  }
+  parallel_for(B * gh, gw * kPatch * kPatch * 100, [&](int64_t lo, int64_t hi) {
     for (int64_t item = lo; item < hi; ++item) {
       const int64_t b = item / gh, r = item % gh;
       const float* base = px + b * 3 * H * W;
-      const Planes im{base, base + H * W, base + 2 * H * W, H, W};
+      const Planes im{base, base + H * W, base + 2 * H * W, intensity.data() + b * plane, H, W};
       for (int64_t c = 0; c < gw; ++c)
         describe_cell(im, r * kPatch, c * kPatch, kPatch, &local[static_cast<size_t>(((b * N) + r * gw + c) * kLocal)]);
     }

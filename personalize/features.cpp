@@ -35,16 +35,16 @@ FeatureExtractor::FeatureExtractor(AuxftModel& model, const FeatureOptions& opt,
     : model_(model), opt_(opt), oracle_(oracle) {
   if (needs_oracle(opt.kind) && !oracle)
     throw std::invalid_argument("features " + to_string(opt.kind) + ": needs an oracle (--oracle)");
-  if (opt.kind == FeatureKind::auxft && !model.translator)
+  if (opt.kind == FeatureKind::auxft && !model.has_translator())
     throw std::invalid_argument("features auxft: " + model.path + " has no Translator (fmap*) tensors");
   if (needs_oracle(opt.kind)) opt_.pool = PoolMode::mean;  // the reference's oracles always mean-pool
 }
 
 int64_t FeatureExtractor::dim() const {
-  const auto ch = model_.yolo->feature_channels();
+  const auto ch = model_.feature_channels();
   int64_t d = 0;
   switch (opt_.kind) {
-    case FeatureKind::auxft: d = model_.translator->config().oracle_dim; break;
+    case FeatureKind::auxft: d = model_.r1_channels(); break;
     case FeatureKind::last: d = ch[2]; break;
     case FeatureKind::concat: d = ch[0] + ch[1] + ch[2]; break;
     case FeatureKind::oracle_single:
@@ -58,15 +58,11 @@ std::vector<nn::Detection> FeatureExtractor::run(const Tensor& x, const nn::NmsO
     throw std::invalid_argument("features: expected a float32 [1, 3, S, S] image, got " + shape_str(x.shape()));
   NoGradGuard ng;
   x_ = x.is_contiguous() ? x : x.contiguous_copy();
-  nn::YoloV8Output out = model_.yolo->forward(x_);
+  ModelPass out = model_.forward(x_, opt_.kind == FeatureKind::auxft);
   maps_.clear();
   auto keep = [&](const Tensor& t) { maps_.push_back(t.is_contiguous() ? t : t.contiguous_copy()); };
   switch (opt_.kind) {
-    case FeatureKind::auxft: {
-      const auto grid = model_.grid(x.size(2));
-      keep(model_.translator->forward(out.feats, grid)[0]);  // R1
-      break;
-    }
+    case FeatureKind::auxft: keep(out.r1); break;
     case FeatureKind::last: keep(out.feats[2]); break;
     case FeatureKind::concat:
       for (const Tensor& f : out.feats) keep(f);

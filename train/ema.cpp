@@ -31,7 +31,8 @@ void blend(Tensor& s, const Tensor& x, double a) {
     const Tensor xc = x.is_contiguous() ? x : x.contiguous_copy();
     const T* xp = xc.data<T>();
     const T ta = static_cast<T>(a), tb = static_cast<T>(1.0 - a);
-    for (int64_t i = 0; i < s.numel(); ++i) sp[i] = ta * sp[i] + tb * xp[i];
+    const int64_t n = s.numel();
+    for (int64_t i = 0; i < n; ++i) sp[i] = ta * sp[i] + tb * xp[i];
   });
 }
 

@@ -126,7 +126,8 @@ void Sgd::step() {
         const T* gp = grad.data<T>();
         T* bp = buf.data<T>();
         const T mom = static_cast<T>(opt_.momentum), wd = static_cast<T>(g.weight_decay), lr = static_cast<T>(g.lr);
-        for (int64_t k = 0; k < p.numel(); ++k) {
+        const int64_t n = p.numel();
+        for (int64_t k = 0; k < n; ++k) {
           T d = gp[k] + wd * pp[k];
           if (opt_.momentum != 0.0) {
             bp[k] = first ? d : mom * bp[k] + d;  // torch: the first step copies the gradient
@@ -147,7 +148,8 @@ double clip_grad_norm(const std::vector<Tensor>& params, double max_norm) {
     dispatch_float("clip_grad_norm", g.dtype(), [&](auto tag) {
       using T = decltype(tag);
       const T* d = g.data<T>();
-      for (int64_t i = 0; i < g.numel(); ++i) sq += static_cast<double>(d[i]) * static_cast<double>(d[i]);
+      const int64_t n = g.numel();
+      for (int64_t i = 0; i < n; ++i) sq += static_cast<double>(d[i]) * static_cast<double>(d[i]);
     });
   }
   const double norm = std::sqrt(sq);
@@ -159,7 +161,8 @@ double clip_grad_norm(const std::vector<Tensor>& params, double max_norm) {
       dispatch_float("clip_grad_norm", g.dtype(), [&](auto tag) {
         using T = decltype(tag);
         T* d = g.data<T>();
-        for (int64_t i = 0; i < g.numel(); ++i) d[i] *= static_cast<T>(coef);
+        const int64_t n = g.numel();
+        for (int64_t i = 0; i < n; ++i) d[i] *= static_cast<T>(coef);
       });
     }
   return norm;

@@ -16,6 +16,7 @@
 #include "nn/translator.h"
 #include "nn/yolo/postprocess.h"
 #include "nn/yolo/yolov8.h"
+#include "nn/yolo/yolov8_io.h"
 #include "train/batch_source.h"
 #include "train/checkpoint.h"
 #include "train/ema.h"
@@ -196,11 +197,10 @@ void Run::build_model() {
 }
 
 Metadata Run::model_metadata(int64_t epoch) const {
-  Metadata m;
+  // auxft.model / auxft.nc / auxft.names as every weights file (nn/yolo/yolov8_io.h).
+  Metadata m = nn::yolov8_metadata(*model_.yolo, yaml_.names, "auxft train " + opt_.data);
   m["format"] = "auxft-checkpoint-1";
-  m["arch"] = model_.yolo->arch();
-  m["nc"] = std::to_string(model_.yolo->nc());
-  std::string names;
+  std::string names;  // also newline-separated, for readers of the plain "names" key
   for (size_t i = 0; i < yaml_.names.size(); ++i) names += (i ? "\n" : "") + yaml_.names[i];
   m["names"] = names;
   m["imgsz"] = std::to_string(opt_.imgsz);

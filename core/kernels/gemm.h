@@ -14,13 +14,15 @@
 // (no copies into Eigen types). Measured against OpenBLAS (Haswell kernels,
 // OPENBLAS_CORETYPE) on this machine's Zen 5 cores, Eigen with -march=native
 // is faster at 1 thread (~125 vs ~95 GFLOP/s sgemm 1024^3) and, with the
-// splitting below, at 2 threads on the conv shapes; see docs/performance.md.
+// splitting below, at 2 threads (236 vs 180) and on every conv GEMM shape
+// measured; see docs/performance.md.
 //
 // Threading: outside an OpenMP parallel region and when the product is big
 // enough, gemm() splits C into one block of columns (or of rows, when C is
 // tall) per thread and runs Eigen's single-threaded kernel on each block.
 // Eigen's own threading is never used: its split of small-M / large-N
-// products was measured to be poor (e.g. 64x7056x64: 5-110 GFLOP/s, noisy).
+// products was measured to be poor (64x7056x128 on 2 threads: 124 GFLOP/s
+// against 199 with this split; table in docs/performance.md).
 // Inside a parallel region (e.g. a parallel_for over images) it runs serially
 // on the calling thread, so threads never nest. Every element of C is reduced
 // over K in the same order whatever the split: results are deterministic.

@@ -69,7 +69,12 @@ LoadedYoloV8 load_yolov8(const std::string& path, LoadMode mode) {
   const YoloV8Options o = infer_yolov8_options(f, path);
   LoadedYoloV8 out;
   out.model = std::make_shared<YoloV8>(o);
-  out.model->load_state_dict(f.tensors, mode, path);
+  // Training checkpoints also hold the Translator ("fmap*") and ColMap
+  // ("colmap.*"): the detector is the "model.*" part.
+  NamedTensors detector;
+  for (auto& kv : f.tensors)
+    if (kv.first.rfind("fmap", 0) != 0 && kv.first.rfind("colmap.", 0) != 0) detector.push_back(kv);
+  out.model->load_state_dict(detector, mode, path);
   out.metadata = std::move(f.metadata);
   if (auto it = out.metadata.find("auxft.names"); it != out.metadata.end()) {
     try {

@@ -29,6 +29,8 @@ struct LoadedYoloV8 {
   std::vector<std::string> names;  // from auxft.names, empty if absent
 };
 // Builds the model the file describes and loads it (strict by default).
+// Translator ("fmap*") and ColMap ("colmap.*") tensors of a training
+// checkpoint are ignored.
 LoadedYoloV8 load_yolov8(const std::string& path, LoadMode mode = LoadMode::strict);
 
 // The metadata we write next to a model's weights.

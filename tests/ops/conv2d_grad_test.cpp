@@ -185,7 +185,7 @@ TEST(Gradcheck, conv2d_partial_requires_grad) {
 TEST(Gradcheck, conv2d_tiled_large) {
   ErrLog log{"conv2d_tiled_large"};
   const Case cases[] = {
-      {{1, 2, 80, 77}, {3, 2, 3, 3}, params(1, 1, 1, 1), true},     // backward tiles (P = 6160)
+      {{1, 1, 47, 45}, {3, 1, 5, 5}, params(1, 1, 2, 2), true},     // backward tiles (P = 2115 > L = 1952)
       {{2, 7, 27, 23}, {9, 7, 3, 3}, params(1, 1, 1, 1), false},    // forward tiles mid-row
       {{3, 19, 13, 11}, {21, 19, 3, 3}, params(2, 2, 1, 1), true},  // odd channels, s2
       {{2, 40, 12, 13}, {24, 40, 1, 1}, params(1, 1, 0, 0), true},  // 1x1, GEMM split

@@ -119,7 +119,7 @@ TEST(Gradcheck, max_pool2d_large) {
   GradcheckOptions fast;
   fast.max_full_elements = 0;
   for (uint64_t seed : testing::gradcheck_seeds())
-    check_pool(log, {2, 16, 21, 23}, seed % 2 ? pool(5, 5, 1, 1, 2, 2) : pool(3, 3, 2, 2, 1, 1), seed, fast);
+    check_pool(log, {2, 8, 21, 23}, seed % 2 ? pool(5, 5, 1, 1, 2, 2) : pool(3, 3, 2, 2, 1, 1), seed, fast);
 }
 
 // Ties: every window of a constant input is all ties; the first tap in

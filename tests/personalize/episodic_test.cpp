@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "data/eval_sets.h"
+#include "export/export_model.h"
 #include "data/synth.h"
 #include "nn/translator.h"
 #include "nn/yolo/yolov8.h"
@@ -125,6 +126,32 @@ TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
   FeatureOptions fo;
   fo.kind = FeatureKind::oracle_single;
   EXPECT_THROW(FeatureExtractor(m, fo), std::invalid_argument);  // needs an oracle
+}
+
+TEST(Episodic, ExportedModelGivesTheSameVectors) {
+  const std::string out = fs::path(fixture().model).replace_extension(".auxft.safetensors").string();
+  exporting::export_safetensors(fixture().model, out);
+  AuxftModel ck = load_auxft_model(fixture().model), fz = load_auxft_model(out);
+  ASSERT_TRUE(fz.frozen);
+  EXPECT_EQ(fz.nc(), 31);
+  EXPECT_EQ(fz.imgsz, 64);
+  EXPECT_EQ(fz.feature_channels(), ck.feature_channels());
+  EXPECT_EQ(fz.r1_channels(), 384);
+  EXPECT_EQ(fz.num_parameters(true), ck.num_parameters(true) - ck.num_parameters(false) + fz.num_parameters(false));
+  const PreparedImage img = prepare_image(fs::path(fixture().pod) / "train" / "images" / "mug1_0.jpg", 64);
+  for (FeatureKind kind : {FeatureKind::auxft, FeatureKind::concat}) {
+    FeatureOptions fo;
+    fo.kind = kind;
+    FeatureExtractor a(ck, fo), b(fz, fo);
+    a.run(img.x, query_nms_options());
+    b.run(img.x, query_nms_options());
+    PixelBox box{10, 12, 40, 50}, box2 = box;
+    const auto va = a.vector(box), vb = b.vector(box2);
+    ASSERT_EQ(va.size(), vb.size());
+    double m = 0;
+    for (size_t i = 0; i < va.size(); ++i) m = std::max(m, static_cast<double>(std::fabs(va[i] - vb[i])));
+    EXPECT_LE(m, 1e-4) << to_string(kind);
+  }
 }
 
 TEST(Episodic, CanvasOriginalRoundTrip) {

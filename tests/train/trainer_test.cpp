@@ -49,9 +49,14 @@ TrainOptions small_run(const Fixture& f, const std::string& name) {
 TEST(Trainer, overfits_eight_images_and_distills) {
   const Fixture& f = fixture(8);
   TrainOptions o = small_run(f, "overfit");
-  o.val_period = 10;
+  // Batch 2: four optimizer (and BN running-statistics) updates per epoch.
+  // With BN momentum 0.03 the running variance keeps 0.97^k of its initial 1;
+  // the first layers' true variances here are ~1e-3, so eval mode needs k of
+  // several hundred before it behaves like training mode.
+  o.batch = 2;
+  o.val_period = 30;
   const char* e = std::getenv("AUXFT_OVERFIT_EPOCHS");
-  o.epochs = e ? std::atoi(e) : 150;
+  o.epochs = e ? std::atoi(e) : 60;  // measured: mAP50 0.995 by epoch 50 (200 steps), 0.15 at 25
   o.lr = 2e-3;
   o.ema = "none";
   o.augment = false;

@@ -1,0 +1,170 @@
+// auxft personalize: enroll personal instances and detect them, no retraining.
+//
+//   auxft personalize enroll --model M --store PROTOS.json --image IMG
+//                            (--box x0,y0,x1,y1 --name "my mug" | --labels IMG.txt [--fine-names names.yaml])
+//                            [--coarse ID] [--features auxft|last|concat]
+//   auxft personalize detect --model M --store PROTOS.json --source IMG|DIR --out DIR
+//                            [--conf 0.25] [--iou 0.7] [--coarse]
+//
+// --box is in the image's pixels. --labels reads a YOLO label file whose
+// class ids are fine (instance) ids: each box is enrolled as the fine name
+// (--fine-names) or "instance<id>". The coarse class is --coarse, else the
+// detector's prediction for the box. The store is rewritten atomically after
+// each enrolment run and validated when read. detect writes <out>/<image>
+// with the boxes labelled by personal name (or coarse class name) and prints
+// one line per detection.
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "apps/command.h"
+#include "core/kernels/parallel.h"
+#include "data/image.h"
+#include "data/labels.h"
+#include "data/predict.h"
+#include "personalize/personalizer.h"
+
+namespace auxft::apps {
+namespace {
+
+namespace fs = std::filesystem;
+namespace pz = personalize;
+
+struct PersonalizeArgs {
+  std::string model, store, image, box, name, labels, fine_names, features = "auxft", source, out = "runs/personal/exp";
+  int coarse = -1, imgsz = 0, threads = 0;
+  float conf = 0.25f, iou = 0.7f;
+  bool use_coarse = false, exist_ok = false;
+};
+
+pz::PrototypeStore open_store(const std::string& path) {
+  return fs::exists(path) ? pz::PrototypeStore::load(path) : pz::PrototypeStore{};
+}
+
+pz::PixelBox parse_box(const std::string& s) {
+  std::vector<float> v;
+  std::stringstream ss(s);
+  for (std::string item; std::getline(ss, item, ',');) v.push_back(std::stof(item));
+  if (v.size() != 4) throw std::invalid_argument("--box '" + s + "': expected x0,y0,x1,y1");
+  return {v[0], v[1], v[2], v[3]};
+}
+
+void run_enroll(const PersonalizeArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  pz::AuxftModel model = pz::load_auxft_model(a.model);
+  pz::PrototypeStore store = open_store(a.store);
+  pz::FeatureOptions fo;
+  fo.kind = pz::parse_feature_kind(store.instances.empty() ? a.features : store.features);
+  pz::Personalizer p(model, fo, store, a.imgsz);
+  const cv::Mat img = data::read_image(a.image);
+  const std::optional<int> coarse = a.coarse >= 0 ? std::optional<int>(a.coarse) : std::nullopt;
+  auto report = [&](const pz::StoreInstance& s) {
+    std::printf("enrolled '%s' (fine %d, coarse %d %s), %lld vector(s)\n", s.name.c_str(), s.fine, s.coarse,
+                s.coarse_name.c_str(), static_cast<long long>(s.count));
+  };
+  if (!a.labels.empty()) {
+    const std::vector<std::string> fine_names = a.fine_names.empty() ? std::vector<std::string>{}
+                                                                     : data::read_names_yaml(a.fine_names);
+    data::LabelStats stats;
+    for (const data::Box& b : data::read_label_file(a.labels, data::LabelOptions{}, stats)) {
+      const std::string name = b.cls < static_cast<int>(fine_names.size()) ? fine_names[b.cls]
+                                                                            : "instance" + std::to_string(b.cls);
+      const float W = static_cast<float>(img.cols), H = static_cast<float>(img.rows);
+      report(p.enroll(img, {(b.cx - b.w / 2) * W, (b.cy - b.h / 2) * H, (b.cx + b.w / 2) * W, (b.cy + b.h / 2) * H},
+                      name, coarse));
+    }
+  } else {
+    if (a.box.empty() || a.name.empty()) throw std::invalid_argument("enroll: give --box and --name, or --labels");
+    report(p.enroll(img, parse_box(a.box), a.name, coarse));
+  }
+  store.save(a.store);
+  std::printf("%s: %zu instance(s), %s features, dim %lld\n", a.store.c_str(), store.instances.size(),
+              store.features.c_str(), static_cast<long long>(store.dim));
+}
+
+void run_personal_detect(const PersonalizeArgs& a) {
+  if (a.threads > 0) set_num_threads(a.threads);
+  pz::AuxftModel model = pz::load_auxft_model(a.model);
+  pz::PrototypeStore store = pz::PrototypeStore::load(a.store);
+  pz::FeatureOptions fo;
+  fo.kind = pz::parse_feature_kind(store.features);
+  fo.pool = pz::parse_pool_mode(store.pool);
+  pz::Personalizer p(model, fo, store, a.imgsz);
+  const auto files = data::list_sources(a.source);
+  const fs::path out = data::next_run_dir(a.out, a.exist_ok);
+  fs::create_directories(out);
+  for (const fs::path& f : files) {
+    cv::Mat img;
+    try {
+      img = data::read_image(f.string());
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "%s\n", e.what());
+      continue;
+    }
+    const auto dets = p.detect(img, a.conf, a.iou, a.use_coarse);
+    // Personal names after the coarse names: class id nc + fine.
+    std::vector<std::string> names = model.names;
+    for (const auto& s : store.instances) {
+      if (names.size() <= model.names.size() + s.fine) names.resize(model.names.size() + s.fine + 1);
+      names[model.names.size() + s.fine] = s.name;
+    }
+    std::vector<nn::Detection> draw;
+    std::printf("%s:", f.filename().string().c_str());
+    for (const auto& d : dets) {
+      nn::Detection x = d.det;
+      if (d.fine != pz::kNoFine) x.cls = static_cast<int>(model.names.size()) + d.fine;
+      draw.push_back(x);
+      std::printf(" %s %.2f;", d.label.c_str(), static_cast<double>(d.det.conf));
+    }
+    std::printf("%s\n", dets.empty() ? " nothing" : "");
+    data::draw_detections(img, draw, names);
+    const fs::path dst = out / f.filename();
+    if (!cv::imwrite(dst.string(), img)) throw std::runtime_error("cannot write " + dst.string());
+  }
+  std::printf("Results saved to %s\n", out.string().c_str());
+}
+
+void common(CLI::App* cmd, PersonalizeArgs& a) {
+  cmd->add_option("--model", a.model, "AuXFT checkpoint (.safetensors)")->required()->check(CLI::ExistingFile);
+  cmd->add_option("--store", a.store, "prototype store (JSON)")->required();
+  cmd->add_option("--imgsz", a.imgsz, "network input (default: the checkpoint's imgsz)");
+  cmd->add_option("--threads", a.threads, "CPU threads (default: all)");
+}
+
+void setup_personalize(CLI::App& root) {
+  CLI::App* pers = root.add_subcommand("personalize", "personal instances: enroll from a few boxes, then detect them");
+  pers->require_subcommand(1);
+  auto a = std::make_shared<PersonalizeArgs>();
+  CLI::App* enroll = pers->add_subcommand("enroll", "add an instance (or more vectors of one) to the store");
+  common(enroll, *a);
+  enroll->add_option("--image", a->image, "image showing the instance")->required()->check(CLI::ExistingFile);
+  enroll->add_option("--box", a->box, "x0,y0,x1,y1 in image pixels");
+  enroll->add_option("--name", a->name, "instance name, e.g. \"my mug\"");
+  enroll->add_option("--labels", a->labels, "YOLO label file with fine ids (instead of --box/--name)")
+      ->check(CLI::ExistingFile);
+  enroll->add_option("--fine-names", a->fine_names, "yaml with the fine names for --labels")->check(CLI::ExistingFile);
+  enroll->add_option("--coarse", a->coarse, "coarse class id (default: the detector's prediction for the box)");
+  enroll->add_option("--features", a->features, "auxft | last | concat (a new store only)")->capture_default_str();
+  enroll->callback([a] { run_enroll(*a); });
+
+  CLI::App* det = pers->add_subcommand("detect", "detect with personal labels");
+  common(det, *a);
+  det->add_option("--source", a->source, "image or folder")->required();
+  det->add_option("--out", a->out, "output folder (exp, exp2, ...)")->capture_default_str();
+  det->add_option("--conf", a->conf, "confidence threshold")->capture_default_str();
+  det->add_option("--iou", a->iou, "NMS IoU threshold")->capture_default_str();
+  det->add_flag("--coarse", a->use_coarse, "keep the coarse fallback: unsure detections keep their coarse name");
+  det->add_flag("--exist-ok", a->exist_ok, "write into --out even if it exists");
+  det->callback([a] { run_personal_detect(*a); });
+}
+
+}  // namespace
+
+AUXFT_REGISTER_COMMAND(personalize, setup_personalize);
+
+}  // namespace auxft::apps

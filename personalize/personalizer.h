@@ -1,0 +1,56 @@
+// Personalization at deployment (`auxft personalize enroll|detect`):
+// enrolling an instance pools its box with DDFP and adds the vector to the
+// prototype store (no retraining); detecting runs the detector, pools every
+// detection and lets the conditional learner, loaded from the store, turn
+// the coarse class into a personal instance when one of that coarse class
+// is enrolled.
+#pragma once
+
+#include <opencv2/core.hpp>
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "nn/yolo/postprocess.h"
+#include "personalize/auxft_model.h"
+#include "personalize/features.h"
+#include "personalize/store.h"
+
+namespace auxft::personalize {
+
+// The detection that best overlaps `box` (IoU >= min_iou, ties to the first
+// = highest score), or -1.
+int best_matching_detection(const std::vector<nn::Detection>& dets, const PixelBox& box, float min_iou = 0.5f);
+
+struct PersonalDetection {
+  nn::Detection det;   // in original image pixels; cls = the detector's coarse class
+  int fine = kNoFine;  // the store's instance, or kNoFine
+  std::string label;   // the instance name, else the coarse class name
+};
+
+class Personalizer {
+ public:
+  // imgsz 0 = the model's. The store must have been made with the same model
+  // file (checked by hash) and the same features, else std::runtime_error.
+  Personalizer(AuxftModel& model, const FeatureOptions& features, PrototypeStore& store, int imgsz = 0,
+               nn::Oracle* oracle = nullptr);
+
+  // Enrolls the box (x0, y0, x1, y1 in the image's pixels) as `name`. The
+  // coarse class: `coarse` when given, else what the detector predicts for
+  // that box (NMS conf 0.001, IoU 0.6; best IoU >= 0.5), else throws.
+  const StoreInstance& enroll(const cv::Mat& bgr, const PixelBox& box, const std::string& name,
+                              std::optional<int> coarse = std::nullopt);
+  // Detections (NMS at conf / iou) with their personal labels.
+  std::vector<PersonalDetection> detect(const cv::Mat& bgr, float conf = 0.25f, float iou = 0.7f,
+                                        bool consider_coarse = false);
+  int imgsz() const { return imgsz_; }
+
+ private:
+  AuxftModel& model_;
+  FeatureExtractor fx_;
+  PrototypeStore& store_;
+  int imgsz_;
+};
+
+}  // namespace auxft::personalize
