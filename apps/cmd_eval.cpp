@@ -80,6 +80,9 @@ void run_fewshot(const FewshotArgs& a) {
     fo.pool = pz::parse_pool_mode(a.pool);
     fo.exclusive_end = a.exclusive_end;
     if (pz::needs_oracle(fo.kind) && !oracle) oracle = nn::make_oracle(a.oracle, a.oracle_weights);
+    if (fo.kind == pz::FeatureKind::oracle_single && imgsz % oracle->info().patch != 0)
+      throw std::invalid_argument("--features oracle-single: --imgsz " + std::to_string(imgsz) +
+                                  " must be a multiple of the oracle patch " + std::to_string(oracle->info().patch));
     pz::FeatureExtractor fx(model, fo, pz::needs_oracle(fo.kind) ? oracle.get() : nullptr);
     pz::FeatureCache cache(fx, imgsz, pz::query_nms_options());  // shared by every shots/learner row
     for (int shots : shot_list) {
