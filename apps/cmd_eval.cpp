@@ -4,7 +4,7 @@
 //                      [--shots 1,5] [--episodes 100] [--features auxft,last,concat,oracle-single,oracle-multi]
 //                      [--learner conditional,protonet-cos,protonet-l2,simpleshot] [--coarse]
 //                      [--pool mean|max|median|std] [--oracle builtin|dinov2-vits14-eval --oracle-weights W]
-//                      [--imgsz N] [--val-mode 3] [--csv FILE]
+//                      [--imgsz N] [--val-mode 3] [--csv FILE] [--mask-extra] [--square-boxes [--expand-rate r]]
 //
 // Every comma list is expanded into one table row per combination. `synth`
 // is the POD-layout set of `auxft data synth` (<root>/pod or <root> itself).
@@ -35,7 +35,8 @@ struct FewshotArgs {
   std::string model, dataset = "synth", root, meta, features = "auxft", learner = "conditional", pool = "mean";
   std::string shots = "1", oracle = "builtin", oracle_weights, csv;
   int episodes = 100, first_episode = 0, imgsz = 0, val_mode = 3, threads = 0;
-  bool coarse = false, exclusive_end = false, quiet = false;
+  bool coarse = false, exclusive_end = false, quiet = false, mask_extra = false, square_boxes = false;
+  double expand_rate = 1.0;
 };
 
 std::vector<std::string> split_list(const std::string& s) {
@@ -79,12 +80,16 @@ void run_fewshot(const FewshotArgs& a) {
     fo.kind = pz::parse_feature_kind(fname);
     fo.pool = pz::parse_pool_mode(a.pool);
     fo.exclusive_end = a.exclusive_end;
+    if (a.mask_extra) {  // valid_coarse does not depend on the shots
+      so.support = shot_list.front();
+      fo.keep_classes = data::EvalSet::open(so).meta().valid_coarse();
+    }
     if (pz::needs_oracle(fo.kind) && !oracle) oracle = nn::make_oracle(a.oracle, a.oracle_weights);
     if (fo.kind == pz::FeatureKind::oracle_single && imgsz % oracle->info().patch != 0)
       throw std::invalid_argument("--features oracle-single: --imgsz " + std::to_string(imgsz) +
                                   " must be a multiple of the oracle patch " + std::to_string(oracle->info().patch));
     pz::FeatureExtractor fx(model, fo, pz::needs_oracle(fo.kind) ? oracle.get() : nullptr);
-    pz::FeatureCache cache(fx, imgsz, pz::query_nms_options());  // shared by every shots/learner row
+    pz::FeatureCache cache(fx, imgsz, pz::query_nms_options(), {a.square_boxes, a.expand_rate});  // shared by every row
     for (int shots : shot_list) {
       so.support = shots;
       const data::EvalSet set = data::EvalSet::open(so);
@@ -148,6 +153,9 @@ void setup_eval(CLI::App& root) {
       ->capture_default_str();
   cmd->add_flag("--coarse", a->coarse, "keep a coarse fallback prototype per coarse class (Table IV)");
   cmd->add_option("--pool", a->pool, "DDFP pooling: mean | max | median | std")->capture_default_str();
+  cmd->add_flag("--mask-extra", a->mask_extra, "zero the scores of coarse classes outside the set's valid_coarse before NMS");
+  cmd->add_flag("--square-boxes", a->square_boxes, "square the GT boxes (support and scored query), side r (w + h)/2");
+  cmd->add_option("--expand-rate", a->expand_rate, "r for --square-boxes")->capture_default_str();
   cmd->add_flag("--exclusive-end", a->exclusive_end, "the paper's [x0, x1) DDFP instead of the reference's inclusive end");
   cmd->add_option("--oracle", a->oracle, "oracle for oracle-single/-multi: builtin | dinov2-vits14-eval")
       ->capture_default_str();

@@ -57,8 +57,8 @@ struct Attr {
   float f = 0;
   std::string s;
 };
-Attr ai(const std::string& n, int64_t v) { return {n, Attr::INT, v, {}, 0}; }
-Attr aints(const std::string& n, std::vector<int64_t> v) { return {n, Attr::INTS, 0, std::move(v), 0}; }
+Attr ai(const std::string& n, int64_t v) { return {n, Attr::INT, v, {}, 0, {}}; }
+Attr aints(const std::string& n, std::vector<int64_t> v) { return {n, Attr::INTS, 0, std::move(v), 0, {}}; }
 Attr astr(const std::string& n, const std::string& v) { return {n, Attr::STRING, 0, {}, 0, v}; }
 
 class OnnxGraph {

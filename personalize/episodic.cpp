@@ -38,8 +38,15 @@ MeanStd mean_std(const std::vector<double>& v) {
   return r;
 }
 
-FeatureCache::FeatureCache(FeatureExtractor& fx, int imgsz, nn::NmsOptions query_nms)
-    : fx_(fx), imgsz_(imgsz), nms_(query_nms) {}
+PixelBox square_box(const PixelBox& b, double expand_rate) {
+  const double cx = (b.x0 + b.x1) / 2.0, cy = (b.y0 + b.y1) / 2.0;
+  const double half = expand_rate * ((b.x1 - b.x0) + (b.y1 - b.y0)) / 4.0;
+  return {static_cast<float>(cx - half), static_cast<float>(cy - half), static_cast<float>(cx + half),
+          static_cast<float>(cy + half)};
+}
+
+FeatureCache::FeatureCache(FeatureExtractor& fx, int imgsz, nn::NmsOptions query_nms, GtBoxOptions gt)
+    : fx_(fx), imgsz_(imgsz), nms_(query_nms), gt_(gt) {}
 
 const ImageFeatures& FeatureCache::get(const data::Sample& s, bool as_support) {
   auto it = cache_.find(s.image);
@@ -55,7 +62,8 @@ const ImageFeatures& FeatureCache::get(const data::Sample& s, bool as_support) {
   const auto t1 = Clock::now();
   for (const data::Box& b : s.boxes) {
     f.gt_fine.push_back(b.cls);
-    f.gt_canvas.push_back(label_to_canvas(b, img.lb));
+    const PixelBox c = label_to_canvas(b, img.lb);
+    f.gt_canvas.push_back(gt_.square ? square_box(c, gt_.expand_rate) : c);
     if (as_support) {
       PixelBox box = f.gt_canvas.back();
       f.gt_vectors.push_back(fx_.vector(box));

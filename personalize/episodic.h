@@ -43,9 +43,17 @@ struct ImageFeatures {
   double ms_support = 0, ms_query = 0;         // detector + features for each use
 };
 
+// --square_boxes [--expand_rate r]: every GT box (support and scored query)
+// becomes a square of side r (w + h)/2 around its centre (auxft.md §6.3).
+struct GtBoxOptions {
+  bool square = false;
+  double expand_rate = 1.0;
+};
+PixelBox square_box(const PixelBox& b, double expand_rate);
+
 class FeatureCache {
  public:
-  FeatureCache(FeatureExtractor& fx, int imgsz, nn::NmsOptions query_nms);
+  FeatureCache(FeatureExtractor& fx, int imgsz, nn::NmsOptions query_nms, GtBoxOptions gt = {});
   // The pass of sample s (computed on first use). as_support: also the GT vectors.
   const ImageFeatures& get(const data::Sample& s, bool as_support);
   int64_t computed() const { return computed_; }
@@ -54,6 +62,7 @@ class FeatureCache {
   FeatureExtractor& fx_;
   int imgsz_;
   nn::NmsOptions nms_;
+  GtBoxOptions gt_;
   std::map<std::string, ImageFeatures> cache_;
   std::map<std::string, bool> has_support_;
   int64_t computed_ = 0;

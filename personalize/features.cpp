@@ -70,6 +70,18 @@ std::vector<nn::Detection> FeatureExtractor::run(const Tensor& x, const nn::NmsO
     case FeatureKind::oracle_single: keep(oracle_->compute(x_)); break;
     case FeatureKind::oracle_multi: break;  // per box, in vector()
   }
+  if (!opt_.keep_classes.empty()) {
+    // y [1, 4 + nc, A]: zero the class rows outside keep_classes.
+    Tensor y = out.y.is_contiguous() ? out.y : out.y.contiguous_copy();
+    const int64_t nc = y.size(1) - 4, A = y.size(2);
+    std::vector<bool> keep(static_cast<size_t>(nc), false);
+    for (int c : opt_.keep_classes)
+      if (c >= 0 && c < nc) keep[static_cast<size_t>(c)] = true;
+    float* p = y.data<float>();
+    for (int64_t c = 0; c < nc; ++c)
+      if (!keep[static_cast<size_t>(c)]) std::fill(p + (4 + c) * A, p + (5 + c) * A, 0.0f);
+    out.y = y;
+  }
   return nn::non_max_suppression(out.y, nms).at(0);
 }
 

@@ -37,6 +37,9 @@ struct FeatureOptions {
   PoolMode pool = PoolMode::mean;
   bool exclusive_end = false;   // the paper's [x0, x1) DDFP instead of the reference's
   int64_t crop_size = 224;      // oracle-multi crop side
+  // --mask_extra: before NMS, zero the scores of every class not listed here
+  // (the reference uses the evaluation set's valid_coarse); empty = keep all.
+  std::vector<int> keep_classes;
 };
 
 class FeatureExtractor {

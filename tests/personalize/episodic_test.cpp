@@ -115,9 +115,12 @@ TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
     EXPECT_EQ(fx.dim(), dim);
     FeatureCache cache(fx, 64, query_nms_options());
     EpisodicOptions eo;
-    eo.episodes = 2;
+    eo.episodes = kind == FeatureKind::last ? 100 : 2;  // the CI-size run: 100 episodes
     eo.learner = "protonet-l2";
     const EpisodicSummary s = run_episodes(set, cache, eo);
+    ASSERT_EQ(static_cast<int64_t>(s.episodes.size()), eo.episodes);
+    // Every image ran through the network once, whatever the episode count.
+    EXPECT_LE(cache.computed(), static_cast<int64_t>(set.support_set()->size() + set.query_set()->size()));
     EXPECT_EQ(s.episodes[0].support_images, static_cast<int64_t>(set.meta().fine_names.size()));
     EXPECT_EQ(s.episodes[0].prototypes, static_cast<int64_t>(set.meta().fine_names.size()));
     // Flat protonet: every detection gets a fine label.
@@ -152,6 +155,25 @@ TEST(Episodic, ExportedModelGivesTheSameVectors) {
     for (size_t i = 0; i < va.size(); ++i) m = std::max(m, static_cast<double>(std::fabs(va[i] - vb[i])));
     EXPECT_LE(m, 1e-4) << to_string(kind);
   }
+}
+
+TEST(Episodic, MaskExtraAndSquareBoxes) {
+  AuxftModel m = load_auxft_model(fixture().model);
+  FeatureOptions fo;
+  fo.kind = FeatureKind::last;
+  fo.keep_classes = {3, 10};
+  FeatureExtractor fx(m, fo);
+  const PreparedImage img = prepare_image(fs::path(fixture().pod) / "train" / "images" / "mug1_0.jpg", 64);
+  const auto dets = fx.run(img.x, query_nms_options());
+  ASSERT_FALSE(dets.empty());
+  for (const auto& d : dets) EXPECT_TRUE(d.cls == 3 || d.cls == 10) << d.cls;
+  // Square of side r (w + h)/2 around the centre: 20x10 at (10, 20) -> 15x15, x2 -> 30x30.
+  const PixelBox sq = square_box({0, 15, 20, 25}, 1.0), sq2 = square_box({0, 15, 20, 25}, 2.0);
+  EXPECT_FLOAT_EQ(sq.x0, 2.5f);
+  EXPECT_FLOAT_EQ(sq.x1, 17.5f);
+  EXPECT_FLOAT_EQ(sq.y0, 12.5f);
+  EXPECT_FLOAT_EQ(sq.y1, 27.5f);
+  EXPECT_FLOAT_EQ(sq2.x1 - sq2.x0, 30.0f);
 }
 
 TEST(Episodic, CanvasOriginalRoundTrip) {
