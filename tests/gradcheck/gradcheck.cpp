@@ -1,6 +1,7 @@
 #include "tests/gradcheck/gradcheck.h"
 
 #include <ceres/dynamic_numeric_diff_cost_function.h>
+#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
@@ -382,6 +383,19 @@ GradcheckResult gradcheck1(const std::string& label, const std::function<Tensor(
                            const std::vector<Tensor>& inputs, uint64_t seed, const GradcheckOptions& opt) {
   OpFn g = [&f](const std::vector<Tensor>& xs) { return std::vector<Tensor>{f(xs)}; };
   return gradcheck(label, g, inputs, seed, opt);
+}
+
+void WorstErrors::add(const GradcheckResult& r) {
+  EXPECT_TRUE(r.ok) << r.report;
+  abs = std::max(abs, r.max_abs_error);
+  rel = std::max(rel, r.max_rel_error);
+  fast = fast || r.fast_mode;
+  ++runs;
+}
+
+WorstErrors::~WorstErrors() {
+  std::printf("[gradcheck] %s: %d runs, max abs err %.2e, max rel err %.2e%s\n", name, runs, abs, rel,
+              fast ? " (fast mode)" : "");
 }
 
 namespace {

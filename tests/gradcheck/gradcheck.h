@@ -56,6 +56,19 @@ GradcheckResult gradcheck1(const std::string& label, const std::function<Tensor(
                            const std::vector<Tensor>& inputs, uint64_t seed,
                            const GradcheckOptions& opt = {});
 
+// Collects the gradcheck results of one test: each must pass (a gtest
+// failure with the report otherwise), and the worst errors are printed once
+// at the end so drift shows in the logs:  WorstErrors w{"conv2d_k3s2"}; w.add(gradcheck1(...));
+struct WorstErrors {
+  const char* name;
+  double abs = 0.0, rel = 0.0;
+  int runs = 0;
+  bool fast = false;
+  void add(const GradcheckResult& r);
+  void check(const GradcheckResult& r) { add(r); }
+  ~WorstErrors();
+};
+
 // Records that a test file covers an op from core/ops/ops.def; the coverage
 // test fails naming every differentiable op that nobody registered.
 struct CoverageRegistrar {

@@ -22,19 +22,7 @@ AUXFT_GRADCHECK_COVERS("gelu");
 
 using Fn = std::function<Tensor(const std::vector<Tensor>&)>;
 
-// Expects every gradcheck of a test to pass and prints the worst errors seen.
-struct Worst {
-  const char* name;
-  double abs_err = 0.0, rel_err = 0.0;
-  int runs = 0;
-  void check(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs_err = std::max(abs_err, r.max_abs_error);
-    rel_err = std::max(rel_err, r.max_rel_error);
-    ++runs;
-  }
-  ~Worst() { std::printf("[gradcheck] %s: %d runs, max abs err %.2e, max rel err %.2e\n", name, runs, abs_err, rel_err); }
-};
+using Worst = testing::WorstErrors;
 
 // Small NCHW-like shapes with odd sizes: N in 1..3, C in 1..5, H, W in 1..4 (numel capped by the harness cost).
 Shape random_shape(uint64_t seed) {

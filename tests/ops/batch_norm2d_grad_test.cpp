@@ -20,17 +20,7 @@ AUXFT_GRADCHECK_COVERS("batch_norm2d");
 
 constexpr double kEps = 1e-3, kMomentum = 0.03;  // YOLOv8's BatchNorm2d settings
 
-// Worst errors over a test's gradchecks, printed once so drift shows in the logs.
-struct WorstError {
-  const char* label;
-  double abs = 0.0, rel = 0.0;
-  void add(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-  }
-  ~WorstError() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e\n", label, abs, rel); }
-};
+using WorstError = testing::WorstErrors;
 
 // N in {1,2,3}, C in {1,3,5}, odd H and W; N*H*W > 1 (training needs it).
 const std::vector<Shape> kShapes = {{1, 3, 3, 1}, {2, 1, 1, 3}, {3, 5, 1, 1}, {1, 5, 3, 3},

@@ -33,19 +33,7 @@ GradcheckOptions fast_opts() {
   return o;
 }
 
-// Tracks the worst errors over a test's seeds and prints them once.
-struct ErrLog {
-  const char* name;
-  double abs = 0, rel = 0;
-  bool fast = false;
-  void add(const GradcheckResult& r) {
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-    fast = fast || r.fast_mode;
-    EXPECT_TRUE(r.ok) << r.report;
-  }
-  ~ErrLog() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e%s\n", name, abs, rel, fast ? " (fast mode)" : ""); }
-};
+using ErrLog = testing::WorstErrors;
 
 struct Case {
   Shape x, w;

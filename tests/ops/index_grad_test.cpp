@@ -20,17 +20,7 @@ using testing::rand_leaf;
 AUXFT_GRADCHECK_COVERS("index_select");
 AUXFT_GRADCHECK_COVERS("gather");
 
-// Worst errors over a test's gradchecks, printed once so drift shows in the logs.
-struct WorstError {
-  const char* label;
-  double abs = 0.0, rel = 0.0;
-  void add(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-  }
-  ~WorstError() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e\n", label, abs, rel); }
-};
+using WorstError = testing::WorstErrors;
 
 // n random indices in [0, size), with at least one value repeated.
 Tensor random_index(const Shape& shape, int64_t size, uint64_t seed) {

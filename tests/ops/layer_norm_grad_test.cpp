@@ -17,17 +17,7 @@ using testing::rand_leaf;
 
 AUXFT_GRADCHECK_COVERS("layer_norm");
 
-// Worst errors over a test's gradchecks, printed once so drift shows in the logs.
-struct WorstError {
-  const char* label;
-  double abs = 0.0, rel = 0.0;
-  void add(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-  }
-  ~WorstError() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e\n", label, abs, rel); }
-};
+using WorstError = testing::WorstErrors;
 
 // Rank 1..3, odd D, D = 1 (output is the bias, gradient wrt x exactly 0).
 const std::vector<Shape> kShapes = {{5}, {2, 3}, {3, 1, 4}, {2, 7}, {3, 1}, {4, 2}, {2, 2, 3}, {1, 6}};

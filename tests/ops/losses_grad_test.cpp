@@ -21,19 +21,7 @@ AUXFT_GRADCHECK_COVERS("mse_loss");
 AUXFT_GRADCHECK_COVERS("bce_with_logits");
 AUXFT_GRADCHECK_COVERS("cross_entropy_soft");
 
-// Expects every gradcheck of a test to pass and prints the worst errors seen.
-struct Worst {
-  const char* name;
-  double abs_err = 0.0, rel_err = 0.0;
-  int runs = 0;
-  void check(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs_err = std::max(abs_err, r.max_abs_error);
-    rel_err = std::max(rel_err, r.max_rel_error);
-    ++runs;
-  }
-  ~Worst() { std::printf("[gradcheck] %s: %d runs, max abs err %.2e, max rel err %.2e\n", name, runs, abs_err, rel_err); }
-};
+using Worst = testing::WorstErrors;
 
 const Reduction kReductions[] = {Reduction::none, Reduction::mean, Reduction::sum};
 const std::vector<Shape> kShapes = {{5}, {2, 3}, {3, 1, 4}, {2, 3, 2, 2}, {1, 7}, {4, 3}, {2, 2, 3}, {3, 5}};

@@ -25,18 +25,7 @@ GradcheckOptions full_opts() {
   return o;
 }
 
-struct ErrLog {
-  const char* name;
-  double abs = 0, rel = 0;
-  bool fast = false;
-  void add(const GradcheckResult& r) {
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-    fast = fast || r.fast_mode;
-    EXPECT_TRUE(r.ok) << r.report;
-  }
-  ~ErrLog() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e%s\n", name, abs, rel, fast ? " (fast mode)" : ""); }
-};
+using ErrLog = testing::WorstErrors;
 
 void check_pair(ErrLog& log, const Shape& sa, const Shape& sb, uint64_t seed, const GradcheckOptions& opt = full_opts()) {
   Tensor a = rand_leaf(sa, seed), b = rand_leaf(sb, seed + 1000);

@@ -27,18 +27,7 @@ GradcheckOptions full_opts() {
   return o;
 }
 
-struct ErrLog {
-  const char* name;
-  double abs = 0, rel = 0;
-  bool fast = false;
-  void add(const GradcheckResult& r) {
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-    fast = fast || r.fast_mode;
-    EXPECT_TRUE(r.ok) << r.report;
-  }
-  ~ErrLog() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e%s\n", name, abs, rel, fast ? " (fast mode)" : ""); }
-};
+using ErrLog = testing::WorstErrors;
 
 Pool2dParams pool(int64_t kh, int64_t kw, int64_t sh, int64_t sw, int64_t ph, int64_t pw) {
   Pool2dParams p;

@@ -20,19 +20,7 @@ AUXFT_GRADCHECK_COVERS("sum");
 AUXFT_GRADCHECK_COVERS("mean");
 AUXFT_GRADCHECK_COVERS("max");
 
-// Expects every gradcheck of a test to pass and prints the worst errors seen.
-struct Worst {
-  const char* name;
-  double abs_err = 0.0, rel_err = 0.0;
-  int runs = 0;
-  void check(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs_err = std::max(abs_err, r.max_abs_error);
-    rel_err = std::max(rel_err, r.max_rel_error);
-    ++runs;
-  }
-  ~Worst() { std::printf("[gradcheck] %s: %d runs, max abs err %.2e, max rel err %.2e\n", name, runs, abs_err, rel_err); }
-};
+using Worst = testing::WorstErrors;
 
 // (shape, dims): all dims, one dim, trailing block, leading block, a negative
 // dim, and non-block sets ({0, 2}, {0, 2, 3}: the permuted-copy path).

@@ -18,19 +18,7 @@ using testing::rand_leaf;
 AUXFT_GRADCHECK_COVERS("softmax");
 AUXFT_GRADCHECK_COVERS("log_softmax");
 
-// Expects every gradcheck of a test to pass and prints the worst errors seen.
-struct Worst {
-  const char* name;
-  double abs_err = 0.0, rel_err = 0.0;
-  int runs = 0;
-  void check(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs_err = std::max(abs_err, r.max_abs_error);
-    rel_err = std::max(rel_err, r.max_rel_error);
-    ++runs;
-  }
-  ~Worst() { std::printf("[gradcheck] %s: %d runs, max abs err %.2e, max rel err %.2e\n", name, runs, abs_err, rel_err); }
-};
+using Worst = testing::WorstErrors;
 
 // Shapes of rank 1..4 with odd sizes; the Jacobian is dense along the dim.
 const std::vector<Shape> kShapes = {{7}, {3, 5}, {2, 3, 4}, {2, 1, 3, 2}, {1, 4, 3}, {5, 1}, {2, 3, 1, 3}, {3, 2, 5}};

@@ -17,17 +17,7 @@ using testing::rand_leaf;
 
 AUXFT_GRADCHECK_COVERS("split");
 
-// Worst errors over a test's gradchecks, printed once so drift shows in the logs.
-struct WorstError {
-  const char* label;
-  double abs = 0.0, rel = 0.0;
-  void add(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs = std::max(abs, r.max_abs_error);
-    rel = std::max(rel, r.max_rel_error);
-  }
-  ~WorstError() { std::printf("[gradcheck] %s: max abs err %.2e, max rel err %.2e\n", label, abs, rel); }
-};
+using WorstError = testing::WorstErrors;
 
 TEST(Gradcheck, split) {
   WorstError worst{"split"};

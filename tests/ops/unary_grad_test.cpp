@@ -29,20 +29,7 @@ AUXFT_GRADCHECK_COVERS("tanh");
 constexpr double kInf = std::numeric_limits<double>::infinity();
 using Fn = std::function<Tensor(const std::vector<Tensor>&)>;
 
-// Expects every gradcheck of a test to pass and prints the worst errors seen
-// (so drift shows in the logs even when all pass).
-struct Worst {
-  const char* name;
-  double abs_err = 0.0, rel_err = 0.0;
-  int runs = 0;
-  void check(const GradcheckResult& r) {
-    EXPECT_TRUE(r.ok) << r.report;
-    abs_err = std::max(abs_err, r.max_abs_error);
-    rel_err = std::max(rel_err, r.max_rel_error);
-    ++runs;
-  }
-  ~Worst() { std::printf("[gradcheck] %s: %d runs, max abs err %.2e, max rel err %.2e\n", name, runs, abs_err, rel_err); }
-};
+using Worst = testing::WorstErrors;
 
 // A random small shape (rank 1..3, sizes 1..5 with odd ones) from the seed.
 Shape random_shape(uint64_t seed) {
