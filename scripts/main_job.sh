@@ -22,7 +22,7 @@ echo "== 3/4 built-in oracle cache -> $WORK/oracle_cache"
 $AUXFT cache-oracle --data "$WORK/dataset/data.yaml" --oracle builtin --imgsz $IMGSZ --out "$WORK/oracle_cache"
 echo "== 4/4 training with distillation -> $WORK/train"
 $AUXFT train --data "$WORK/dataset/data.yaml" --oracle-cache "$WORK/oracle_cache" --imgsz $IMGSZ \
-  --epochs 8 --batch 8 --warmup-iters 20 --translator 3x3 --out "$WORK/train" --exist-ok "$@"
+  --epochs 40 --batch 4 --warmup-iters 100 --val-period 5 --translator 3x3 --out "$WORK/train" --exist-ok "$@"
 echo
 echo "Results: $WORK/train/results.csv, $WORK/train/results.png, $WORK/train/weights/{last,best}.safetensors"
 echo "Personalization set (POD layout): $WORK/synth/pod"
