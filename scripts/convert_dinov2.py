@@ -19,12 +19,12 @@ float32 with a hand-written safetensors writer (no `safetensors` package
 needed): u64 little-endian header length, JSON header, raw data.
 """
 import argparse
-import json
 import os
-import struct
 import sys
 
 import torch
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from safetensors_io import save_safetensors  # noqa: E402
 
 D, DEPTH, HIDDEN, PATCH, NPOS = 384, 12, 1536, 14, 1370
 
@@ -121,25 +121,6 @@ def check(sd):
     return naming
 
 
-def write_safetensors(path, tensors, metadata):
-    header, blobs, offset = {}, [], 0
-    for name, t in tensors.items():
-        data = t.detach().to(torch.float32).contiguous().numpy().astype("<f4").tobytes()
-        header[name] = {"dtype": "F32", "shape": list(t.shape), "data_offsets": [offset, offset + len(data)]}
-        blobs.append(data)
-        offset += len(data)
-    header["__metadata__"] = metadata
-    h = json.dumps(header, separators=(",", ":")).encode()
-    h += b" " * ((8 - len(h) % 8) % 8)
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(h)))
-        f.write(h)
-        for b in blobs:
-            f.write(b)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def main():
@@ -152,8 +133,8 @@ def main():
     n = sum(v.numel() for v in sd.values())
     if n != 22056576:
         sys.exit(f"{args.src}: {n} parameters, expected 22,056,576")
-    write_safetensors(args.dst, sd, {"format": "pt", "names": naming, "source": os.path.basename(args.src),
-                                     "model": "dinov2_vits14"})
+    save_safetensors(args.dst, sd, {"format": "pt", "names": naming, "source": os.path.basename(args.src),
+                                     "model": "dinov2_vits14"}, cast_float32=True)
     print(f"wrote {args.dst}: {len(sd)} tensors, {n:,} parameters, {naming} names")
 
 

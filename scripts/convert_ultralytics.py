@@ -24,36 +24,11 @@ import argparse
 import json
 import os
 import re
-import struct
 import sys
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from safetensors_io import save_safetensors  # noqa: E402
 
 
-def save_safetensors(path, tensors, metadata):
-    """safetensors: u64 LE header length, JSON header, raw little-endian data."""
-    import numpy as np
-
-    header = {"__metadata__": metadata}
-    blobs, offset = [], 0
-    for name, t in tensors.items():
-        a = t.detach().cpu().contiguous().numpy()
-        if a.dtype == np.float16 or a.dtype == np.float64:
-            a = a.astype(np.float32)
-        dt = {np.dtype("float32"): "F32", np.dtype("int64"): "I64"}.get(a.dtype)
-        if dt is None:
-            raise SystemExit(f"{name}: unsupported dtype {a.dtype}")
-        b = a.astype(a.dtype.newbyteorder("<"), copy=False).tobytes()
-        header[name] = {"dtype": dt, "shape": list(a.shape), "data_offsets": [offset, offset + len(b)]}
-        blobs.append(b)
-        offset += len(b)
-    h = json.dumps(header, separators=(",", ":")).encode()
-    h += b" " * ((8 - len(h) % 8) % 8)
-    tmp = path + ".tmp"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(h)))
-        f.write(h)
-        for b in blobs:
-            f.write(b)
-    os.replace(tmp, path)
 
 
 def scale_of(model, path, override):
@@ -113,7 +88,7 @@ def main():
     version = ckpt.get("version", "") if isinstance(ckpt, dict) else ""
     meta["auxft.source"] = f"ultralytics {version} {os.path.basename(a.pt)}".replace("  ", " ")
     out = a.output or os.path.splitext(a.pt)[0] + ".safetensors"
-    save_safetensors(out, sd, meta)
+    save_safetensors(out, sd, meta, cast_float32=True)
     print(f"{a.pt} -> {out}: yolov8{scale}, nc={nc}, {len(sd)} tensors, "
           f"{sum(v.numel() for k, v in sd.items() if 'num_batches' not in k and 'running' not in k):,} parameters")
     return 0

@@ -6,6 +6,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cstdint>
 
 namespace auxft {
@@ -31,6 +32,25 @@ void parallel_for(int64_t n, int64_t cost_per_item, F&& f) {
     const int64_t begin = n * t / nt, end = n * (t + 1) / nt;
     if (begin < end) f(begin, end);
   }
+}
+
+}  // namespace auxft
+
+namespace auxft {
+
+// The (outer, blk) matrix laid flat, split evenly over the threads (by
+// elements, so a few huge rows still spread): calls f(o, j, len) for each run
+// of row o, columns [j, j + len). Used by concat and split to move a column
+// block between a narrow and a wide matrix.
+template <typename F>
+void parallel_block_runs(int64_t outer, int64_t blk, F&& f) {
+  parallel_for(outer * blk, 1, [&](int64_t lo, int64_t hi) {
+    for (int64_t i = lo; i < hi;) {
+      const int64_t o = i / blk, j = i % blk, len = std::min(blk - j, hi - i);
+      f(o, j, len);
+      i += len;
+    }
+  });
 }
 
 }  // namespace auxft

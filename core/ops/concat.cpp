@@ -26,38 +26,22 @@ namespace {
 
 constexpr const char* kOp = "concat";
 
-// Calls f(o, j, len) for the runs of [lo, hi) in a (outer, blk) matrix laid flat:
-// row o, columns [j, j+len).
-template <typename F>
-void for_runs(int64_t lo, int64_t hi, int64_t blk, F&& f) {
-  int64_t i = lo;
-  while (i < hi) {
-    const int64_t o = i / blk, j = i % blk, len = std::min(blk - j, hi - i);
-    f(o, j, len);
-    i += len;
-  }
-}
-
 // out (outer, S*inner) bytes; x (outer, blk) with blk = S_k*inner, placed at column off.
 // Element-size agnostic (esz bytes), so i64 tensors concatenate too.
 void concat_forward(char* out, const char* x, int64_t outer, int64_t blk, int64_t out_blk, int64_t off,
                     size_t esz) {
-  parallel_for(outer * blk, 1, [&](int64_t lo, int64_t hi) {
-    for_runs(lo, hi, blk, [&](int64_t o, int64_t j, int64_t len) {
-      std::memcpy(out + (o * out_blk + off + j) * esz, x + (o * blk + j) * esz, static_cast<size_t>(len) * esz);
-    });
+  parallel_block_runs(outer, blk, [&](int64_t o, int64_t j, int64_t len) {
+    std::memcpy(out + (o * out_blk + off + j) * esz, x + (o * blk + j) * esz, static_cast<size_t>(len) * esz);
   });
 }
 
 // dx (outer, blk) += dout[:, off : off+blk] of a (outer, out_blk) matrix.
 template <typename T>
 void concat_backward(T* dx, const T* dout, int64_t outer, int64_t blk, int64_t out_blk, int64_t off) {
-  parallel_for(outer * blk, 1, [&](int64_t lo, int64_t hi) {
-    for_runs(lo, hi, blk, [&](int64_t o, int64_t j, int64_t len) {
-      T* d = dx + o * blk + j;
-      const T* g = dout + o * out_blk + off + j;
-      for (int64_t i = 0; i < len; ++i) d[i] += g[i];
-    });
+  parallel_block_runs(outer, blk, [&](int64_t o, int64_t j, int64_t len) {
+    T* d = dx + o * blk + j;
+    const T* g = dout + o * out_blk + off + j;
+    for (int64_t i = 0; i < len; ++i) d[i] += g[i];
   });
 }
 

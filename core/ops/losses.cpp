@@ -32,6 +32,7 @@
 
 #include "core/autograd/tape.h"
 #include "core/kernels/parallel.h"
+#include "core/kernels/dim_tiles.h"
 #include "core/ops/ops.h"
 
 namespace auxft {
@@ -39,7 +40,7 @@ namespace {
 
 // Fixed sizes (not thread-count dependent), so the summation order is fixed.
 constexpr int64_t kChunk = 16384;  // elements per partial sum
-constexpr int64_t kTile = 64;      // inner positions per cross-entropy task
+constexpr int64_t kTile = kDimTile;  // inner positions per cross-entropy task
 
 // sum_{i<n} f(i) in double; deterministic for any thread count.
 template <typename F>
@@ -187,27 +188,14 @@ Tensor point_loss(PointKind kind, OpId id, const char* pred_name, const Tensor& 
 
 // ---- cross entropy with soft targets -------------------------------------------
 
-// x, t viewed as (O, C, I) around the class dim; a position is an (o, i) pair.
-struct ClassSplit {
-  int64_t outer = 1, C = 1, inner = 1;
-};
-
-template <typename F>
-void for_each_tile(const ClassSplit& s, int64_t cost, F&& f) {
-  const int64_t tiles = (s.inner + kTile - 1) / kTile;
-  parallel_for(s.outer * tiles, cost, [&](int64_t lo, int64_t hi) {
-    for (int64_t j = lo; j < hi; ++j) {
-      const int64_t o = j / tiles, i0 = (j % tiles) * kTile;
-      f(o, i0, std::min(kTile, s.inner - i0));
-    }
-  });
-}
+// x, t viewed as (O, C, I) around the class dim (DimSplit, core/kernels/dim_tiles.h, with D = C);
+// a position is an (o, i) pair.
 
 // x, t (O, C, I) -> loss (O, I); stats (2, O, I): the max over C, then log sum exp(x - max).
 template <typename T>
-void ce_soft_forward(T* loss, T* stats, const T* x, const T* t, const ClassSplit& s) {
+void ce_soft_forward(T* loss, T* stats, const T* x, const T* t, const DimSplit& s) {
   const int64_t P = s.outer * s.inner;
-  const int64_t C = s.C, I = s.inner;
+  const int64_t C = s.D, I = s.inner;
   for_each_tile(s, C * std::min(kTile, I) * 16, [&](int64_t o, int64_t i0, int64_t w) {
     const T* xb = x + o * C * I + i0;
     const T* tb = t + o * C * I + i0;
@@ -247,9 +235,9 @@ void ce_soft_forward(T* loss, T* stats, const T* x, const T* t, const ClassSplit
 // or g[0] * scale (mean/sum).
 template <typename T>
 void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x, const T* t, const T* stats,
-                      const ClassSplit& s) {
+                      const DimSplit& s) {
   const int64_t P = s.outer * s.inner;
-  const int64_t C = s.C, I = s.inner;
+  const int64_t C = s.D, I = s.inner;
   const T g0 = per_pos ? T(0) : static_cast<T>(static_cast<double>(g[0]) * scale);
   for_each_tile(s, C * std::min(kTile, I) * 12, [&](int64_t o, int64_t i0, int64_t w) {
     const int64_t base = o * C * I + i0;
@@ -272,7 +260,7 @@ void ce_soft_backward(T* dx, const T* g, bool per_pos, double scale, const T* x,
 // Saves aliases of the logits and target and the 2 values per position that
 // rebuild the softmax in backward (no class-sized buffer is kept).
 struct CrossEntropySoftNode : Node {
-  ClassSplit split;
+  DimSplit split;
   Reduction red = Reduction::mean;
   Tensor logits, target, stats;  // stats: (2, positions), see ce_soft_forward
 
@@ -313,14 +301,14 @@ Tensor cross_entropy_soft(const Tensor& logits_in, const Tensor& target_in, int6
     shape_error(op, "class dim " + std::to_string(dim) + " out of range for logits " + shape_str(shape));
   const int64_t d = dim < 0 ? dim + rank : dim;
   if (shape[d] == 0) shape_error(op, "class dim " + std::to_string(dim) + " of logits " + shape_str(shape) + " is empty");
-  ClassSplit split;
+  DimSplit split;
   Shape pos_shape;  // the shape without the class dim
   for (int64_t i = 0; i < rank; ++i) {
     if (i < d) split.outer *= shape[i];
     if (i > d) split.inner *= shape[i];
     if (i != d) pos_shape.push_back(shape[i]);
   }
-  split.C = shape[d];
+  split.D = shape[d];
   const Tensor x = contiguous_input(logits_in), t = contiguous_input(target_in);
   Tensor per_pos = Tensor::empty(pos_shape, x.dtype());
   Tensor stats = Tensor::empty({2, numel_of(pos_shape)}, x.dtype());

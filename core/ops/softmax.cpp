@@ -22,46 +22,14 @@
 
 #include "core/autograd/tape.h"
 #include "core/kernels/parallel.h"
+#include "core/kernels/dim_tiles.h"
 #include "core/ops/ops.h"
 
 namespace auxft {
 namespace {
 
-// Inner positions per task: enough for wide vectors, small enough that the
-// per-position scratch (max, sums) stays on the stack and in L1.
-constexpr int64_t kTile = 64;
-
-// Geometry of x around the softmax dim: element (o, d, i) is at (o*D + d)*inner + i.
-struct DimSplit {
-  int64_t outer = 1, D = 1, inner = 1;
-};
-
-DimSplit split_at(const char* op, const Shape& shape, int64_t dim) {
-  // A 0-d tensor is one row of one element (torch allows dim 0 / -1 there).
-  const int64_t rank = std::max<int64_t>(static_cast<int64_t>(shape.size()), 1);
-  if (dim < -rank || dim >= rank)
-    shape_error(op, "dim " + std::to_string(dim) + " out of range for shape " + shape_str(shape));
-  DimSplit s;
-  if (shape.empty()) return s;
-  const int64_t d = dim < 0 ? dim + rank : dim;
-  for (int64_t i = 0; i < d; ++i) s.outer *= shape[i];
-  s.D = shape[d];
-  for (size_t i = d + 1; i < shape.size(); ++i) s.inner *= shape[i];
-  return s;
-}
-
-// Calls f(o, i0, w) for every task: outer index o, inner positions [i0, i0 + w).
-// Tasks own disjoint output positions, so the threads never share an element.
-template <typename F>
-void for_each_tile(const DimSplit& s, int64_t cost_per_tile, F&& f) {
-  const int64_t tiles = (s.inner + kTile - 1) / kTile;
-  parallel_for(s.outer * tiles, cost_per_tile, [&](int64_t lo, int64_t hi) {
-    for (int64_t t = lo; t < hi; ++t) {
-      const int64_t o = t / tiles, i0 = (t % tiles) * kTile;
-      f(o, i0, std::min(kTile, s.inner - i0));
-    }
-  });
-}
+// Tiles of inner positions per task: kDimTile (core/kernels/dim_tiles.h).
+constexpr int64_t kTile = kDimTile;
 
 // ---- raw kernels: x, y, dx, dy contiguous (outer, D, inner) ----------------
 

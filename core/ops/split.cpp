@@ -33,36 +33,21 @@ namespace {
 
 constexpr const char* kOp = "split";
 
-// Calls f(o, j, len) for the runs of [lo, hi) in a (outer, blk) matrix laid flat.
-template <typename F>
-void for_runs(int64_t lo, int64_t hi, int64_t blk, F&& f) {
-  int64_t i = lo;
-  while (i < hi) {
-    const int64_t o = i / blk, j = i % blk, len = std::min(blk - j, hi - i);
-    f(o, j, len);
-    i += len;
-  }
-}
-
 // out (outer, blk) = x[:, off : off+blk] of a (outer, x_blk) matrix; esz bytes per element.
 void split_forward(char* out, const char* x, int64_t outer, int64_t blk, int64_t x_blk, int64_t off,
                    size_t esz) {
-  parallel_for(outer * blk, 1, [&](int64_t lo, int64_t hi) {
-    for_runs(lo, hi, blk, [&](int64_t o, int64_t j, int64_t len) {
-      std::memcpy(out + (o * blk + j) * esz, x + (o * x_blk + off + j) * esz, static_cast<size_t>(len) * esz);
-    });
+  parallel_block_runs(outer, blk, [&](int64_t o, int64_t j, int64_t len) {
+    std::memcpy(out + (o * blk + j) * esz, x + (o * x_blk + off + j) * esz, static_cast<size_t>(len) * esz);
   });
 }
 
 // dx[:, off : off+blk] += dout (outer, blk), dx being (outer, x_blk).
 template <typename T>
 void split_backward(T* dx, const T* dout, int64_t outer, int64_t blk, int64_t x_blk, int64_t off) {
-  parallel_for(outer * blk, 1, [&](int64_t lo, int64_t hi) {
-    for_runs(lo, hi, blk, [&](int64_t o, int64_t j, int64_t len) {
-      T* d = dx + o * x_blk + off + j;
-      const T* g = dout + o * blk + j;
-      for (int64_t i = 0; i < len; ++i) d[i] += g[i];
-    });
+  parallel_block_runs(outer, blk, [&](int64_t o, int64_t j, int64_t len) {
+    T* d = dx + o * x_blk + off + j;
+    const T* g = dout + o * blk + j;
+    for (int64_t i = 0; i < len; ++i) d[i] += g[i];
   });
 }
 

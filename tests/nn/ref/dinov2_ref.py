@@ -11,15 +11,15 @@ runs in float32 (time).
 
 Usage: dinov2_ref.py OUT_DIR
 """
-import json
 import math
 import os
-import struct
 import sys
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "..", "scripts"))
+from safetensors_io import save_safetensors  # noqa: E402
 
 D, DEPTH, HEADS, HIDDEN, PATCH, M = 384, 12, 6, 1536, 14, 37
 EPS = 1e-6
@@ -91,21 +91,6 @@ def to_hf(w):
     return dict(sorted(hf.items()))
 
 
-def write_safetensors(path, tensors):
-    header, blobs, offset = {}, [], 0
-    for name, t in tensors.items():
-        data = t.detach().contiguous().numpy().astype("<f4").tobytes()
-        header[name] = {"dtype": "F32", "shape": list(t.shape), "data_offsets": [offset, offset + len(data)]}
-        blobs.append(data)
-        offset += len(data)
-    header["__metadata__"] = {"format": "pt"}
-    h = json.dumps(header, separators=(",", ":")).encode()
-    h += b" " * ((8 - len(h) % 8) % 8)
-    with open(path, "wb") as f:
-        f.write(struct.pack("<Q", len(h)))
-        f.write(h)
-        for b in blobs:
-            f.write(b)
 
 
 def layer_norm(x, w, b):
@@ -173,8 +158,8 @@ def main():
     os.makedirs(out, exist_ok=True)
     torch.set_num_threads(2)
     w32 = make_weights(20240701)
-    write_safetensors(os.path.join(out, "dinov2_hub.safetensors"), w32)
-    write_safetensors(os.path.join(out, "dinov2_hf.safetensors"), to_hf(w32))
+    save_safetensors(os.path.join(out, "dinov2_hub.safetensors"), w32, {"format": "pt"}, cast_float32=True)
+    save_safetensors(os.path.join(out, "dinov2_hf.safetensors"), to_hf(w32), {"format": "pt"}, cast_float32=True)
     w = {k: v.double() for k, v in w32.items()}
 
     def save(name, t):
