@@ -9,13 +9,16 @@
 //     before each conv run (paired; the machine is shared);
 //   - an aggregate line: total FLOPs / total time over the layers.
 // Each number is the median of several timed runs after a warm-up run.
-// Usage: bench_core [--quick]   (--quick: 2 timed runs instead of 7)
+// Usage: bench_core [--quick] [--only SUBSTR] [--threads N]
+//   --quick: 2 timed runs instead of 7; --only: just the conv layers whose
+//   name contains SUBSTR (and the 1024^3 sgemm); --threads: just that count.
 // On a shared machine, give it the CPUs first (see docs/performance.md):
 //   setsid sh -c 'echo -20 > /proc/self/autogroup; exec build/bench/bench_core'
 // otherwise a 2-thread wall-clock run mostly measures the other users.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <functional>
 #include <string>
@@ -33,6 +36,7 @@ namespace {
 using namespace auxft;
 
 int g_runs = 7;
+const char* g_only = nullptr;  // conv-case name filter (--only)
 
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -193,9 +197,11 @@ void run_threads(int threads) {
   std::printf("| sgemm M x N x K (%d thr) | GFLOP/s |\n|---|---:|\n", threads);
   const int64_t gemm_shapes[][3] = {{1024, 1024, 1024}, {32, 28224, 144}, {64, 7056, 576}, {128, 1764, 1152},
                                     {256, 441, 2304},   {64, 7056, 128},  {384, 7056, 576}};
-  for (auto& s : gemm_shapes)
+  for (auto& s : gemm_shapes) {
+    if (g_only && &s != &gemm_shapes[0]) break;
     std::printf("| %lld x %lld x %lld | %.1f |\n", static_cast<long long>(s[0]), static_cast<long long>(s[1]),
                 static_cast<long long>(s[2]), sgemm_gflops(s[0], s[1], s[2]));
+  }
   // ---- conv2d --------------------------------------------------------------
   std::printf(
       "\n| conv2d (%d thr) | batch | fwd ms/img | fwd GFLOP/s | fwd %% sgemm | bwd ms/img | bwd GFLOP/s | bwd %% sgemm |\n"
@@ -204,6 +210,16 @@ void run_threads(int threads) {
   const SgemmRef ref;
   char b1[16], b2[16];
   for (int64_t N : {1, 4}) {
+    if (g_only) {
+      for (const ConvCase& c : kCases) {
+        if (!std::strstr(c.name, g_only)) continue;
+        const ConvTiming t = time_conv(ref, c, N);
+        std::printf("| %s | %lld | %.2f | %.1f | %s | %.2f | %.1f | %s |\n", c.name, static_cast<long long>(N),
+                    1e3 * t.fwd.s / N, t.fwd_flops / t.fwd.s / 1e9, pct(t.fwd.ratio, b1), 1e3 * t.bwd.s / N,
+                    t.bwd_flops / t.bwd.s / 1e9, pct(t.bwd.ratio, b2));
+      }
+      continue;
+    }
     double ff = 0, ft = 0, bf = 0, bt = 0, ffb = 0, ftb = 0;  // totals (and without the stem)
     std::vector<double> refs;
     for (const ConvCase& c : kCases) {
@@ -237,11 +253,16 @@ void run_threads(int threads) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  int only_threads = 0;
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       g_runs = 2;
+    } else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) {
+      g_only = argv[++i];
+    } else if (std::strcmp(argv[i], "--threads") == 0 && i + 1 < argc) {
+      only_threads = std::atoi(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: bench_core [--quick]\n");
+      std::fprintf(stderr, "usage: bench_core [--quick] [--only SUBSTR] [--threads N]\n");
       return 2;
     }
   }
@@ -251,7 +272,8 @@ int main(int argc, char** argv) {
   std::printf("conv FLOPs = 2*N*OC*C*KH*KW*OH*OW (fwd); bwd = dx + dW = 2x fwd (stem: dW only, 1x).\n");
   std::printf("%% sgemm: median over runs of conv GFLOP/s / sgemm 1024^3 GFLOP/s timed just before it.\n");
   const double t0 = now_s();
-  for (int threads : {2, 1}) run_threads(threads);
+  for (int threads : {2, 1})
+    if (only_threads == 0 || threads == only_threads) run_threads(threads);
   std::printf("\n(total bench time %.1f s; load average at end: %s)\n", now_s() - t0, load_average().c_str());
   return 0;
 }

@@ -53,4 +53,24 @@ void parallel_block_runs(int64_t outer, int64_t blk, F&& f) {
   });
 }
 
+// Calls f(i) for every item i in [0, n), items handed out to threads one at
+// a time (OpenMP dynamic schedule). Meant for items that own disjoint
+// outputs and reduce inside in a fixed order: each item then computes the
+// same values whichever thread runs it, so results stay bitwise
+// reproducible; what the dynamic hand-out buys is balance: a short last
+// tile, or a thread that the OS deschedules on this shared machine, no
+// longer stalls the other thread at the end of a static block. Runs inline
+// below ~64k element-ops of work, for one item (a GEMM inside may then split
+// across the threads itself), or inside a parallel region.
+template <typename F>
+void parallel_items(int64_t n, int64_t cost_per_item, F&& f) {
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  if (threads <= 1 || n <= 1 || n * cost_per_item < (1 << 16)) {
+    for (int64_t i = 0; i < n; ++i) f(i);
+    return;
+  }
+#pragma omp parallel for schedule(dynamic, 1) num_threads(static_cast<int>(std::min<int64_t>(threads, n)))
+  for (int64_t i = 0; i < n; ++i) f(i);
+}
+
 }  // namespace auxft

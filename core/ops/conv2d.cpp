@@ -13,23 +13,23 @@
 // Shapes: x (N,C,H,W), w (OC,C,KH,KW), b (OC) or undefined, out (N,OC,OH,OW),
 //   OH = (H + 2 PH - KH) / SH + 1, OW = (W + 2 PW - KW) / SW + 1.
 //
-// Parallelisation (measured, see docs/performance.md): work items are
-// (image, tile of output pixels) in forward and the column tile lives in a
-// per-thread workspace sized to stay in L2, with one serial GEMM per item.
-// This beats one multithreaded GEMM on a full-image col buffer: the col tile
-// is consumed from cache right after im2col writes it, and im2col itself runs
-// on all threads. Backward uses items that own disjoint slices of the
-// gradient (channel blocks of dW, (image, channel block) of dx), so every
-// reduction has a fixed order: results are bitwise reproducible.
-// 1x1 stride-1 pad-0 convs skip im2col: x_n itself is the column matrix.
-#include <omp.h>
-
+// Forward: 1x1 stride-1 pad-0 convs are one GEMM per tile of pixels (the
+// image is its own column matrix); every other conv runs as a direct
+// convolution over shifted input rows (conv2d_direct.cpp), measured faster
+// than im2col + GEMM on all YOLOv8n shapes (docs/performance.md).
+// Parallelisation (measured, see docs/performance.md): backward work items
+// own disjoint slices of the gradient (channel blocks of dW, (image, channel
+// block) of dx), each im2col tile living in a per-thread workspace sized to
+// stay in L2 right before the serial GEMM that consumes it, so every
+// reduction has a fixed order: results are bitwise reproducible. 1x1
+// stride-1 pad-0 convs skip im2col there too.
 #include <algorithm>
 
 #include "core/autograd/tape.h"
 #include "core/kernels/gemm.h"
 #include "core/kernels/im2col.h"
 #include "core/kernels/parallel.h"
+#include "core/ops/conv2d_direct.h"
 #include "core/ops/ops.h"
 
 namespace auxft {
@@ -53,40 +53,21 @@ int64_t tile_pixels(int64_t rows, int64_t pixels) {
 
 int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
 
-// Calls f(i) for every item i in [0, n), items handed out to threads one at
-// a time (OpenMP dynamic schedule). Each item computes the same values
-// whichever thread runs it (items own disjoint outputs and reduce inside in
-// a fixed order), so results stay bitwise reproducible; what the dynamic
-// hand-out buys is balance: a short last tile, or a thread that the OS
-// deschedules on this shared machine, no longer stalls the other thread
-// at the end of a static block. Runs inline below ~64k element-ops of work,
-// for one item (the GEMM then splits across the threads itself), or inside
-// a parallel region.
-template <typename F>
-void parallel_items(int64_t n, int64_t cost_per_item, F&& f) {
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  if (threads <= 1 || n <= 1 || n * cost_per_item < (1 << 16)) {
-    for (int64_t i = 0; i < n; ++i) f(i);
-    return;
-  }
-#pragma omp parallel for schedule(dynamic, 1) num_threads(static_cast<int>(std::min<int64_t>(threads, n)))
-  for (int64_t i = 0; i < n; ++i) f(i);
-}
-
 // ---- forward ------------------------------------------------------------------
 
 // x (N,C,H,W), w (OC, C*KH*KW), b (OC) or null, out (N,OC,OH,OW).
-// Item (n, tile [p0, p1)):  out_n[:, p0:p1] = W col_n[:, p0:p1] (+ b), where
-// the col tile is built by this thread right before its GEMM consumes it.
-// The output block is strided (ldc = OH*OW), so no copy-out is needed.
+// 1x1 stride-1 pad-0 convs: item (n, tile [p0, p1)) computes
+// out_n[:, p0:p1] = W x_n[:, p0:p1] (+ b), the image being its own column
+// matrix; the output block is strided (ldc = OH*OW), so no copy-out is
+// needed. Every other conv runs direct (conv2d_direct.cpp).
 template <typename T>
 void conv2d_forward(T* out, const T* x, const T* w, const T* b, int64_t N, int64_t OC,
                     const ConvGeom& g) {
-  const int64_t P = g.pixels(), CKK = g.C * g.kernel_area(), HW = g.H * g.W;
-  const bool pointwise = is_pointwise(g);
-  int64_t L = tile_pixels<T>(CKK, P);
+  if (!is_pointwise(g)) return conv2d_forward_direct(out, x, w, b, N, OC, g);
+  const int64_t P = g.pixels(), C = g.C;
+  int64_t L = tile_pixels<T>(C, P);
   // Enough items to keep every thread busy when the batch is small (a
-  // batch-1 256-channel layer at 21x21 has P = 441: 7 tiles of 64 pixels).
+  // batch-1 512-channel layer at 21x21 has P = 441: 7 tiles of 64 pixels).
   // Tiles shorter than 64 pixels would starve the GEMM kernel (its packed
   // panels are 48 columns wide), so the split stops there.
   const int64_t want = 4 * num_threads();
@@ -95,26 +76,15 @@ void conv2d_forward(T* out, const T* x, const T* w, const T* b, int64_t N, int64
     L = std::min({L, P, std::max<int64_t>(64, ceil_div(ceil_div(P, per_image), 16) * 16)});
   }
   const int64_t tiles = ceil_div(P, L);
-  parallel_items(N * tiles, OC * CKK * L, [&](int64_t item) {
+  parallel_items(N * tiles, OC * C * L, [&](int64_t item) {
     const int64_t n = item / tiles, p0 = (item % tiles) * L, p1 = std::min(P, p0 + L);
     const int64_t len = p1 - p0;
     T* o = out + n * OC * P + p0;
-    const T* col;
-    int64_t ldcol;
-    if (pointwise) {
-      col = x + n * g.C * HW + p0;
-      ldcol = P;
-    } else {
-      T* ws = thread_workspace<T>(0, static_cast<size_t>(CKK * len));
-      im2col(x + n * g.C * HW, g, 0, g.C, p0, p1, ws, len);
-      col = ws;
-      ldcol = len;
-    }
     // Bias: pre-fill the block and accumulate (beta = 1) rather than a
     // second pass over the output.
     if (b)
       for (int64_t oc = 0; oc < OC; ++oc) std::fill(o + oc * P, o + oc * P + len, b[oc]);
-    gemm<T>(false, false, OC, len, CKK, T(1), w, CKK, col, ldcol, b ? T(1) : T(0), o, P);
+    gemm<T>(false, false, OC, len, C, T(1), w, C, x + n * C * P + p0, P, b ? T(1) : T(0), o, P);
   });
 }
 

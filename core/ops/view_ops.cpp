@@ -175,7 +175,7 @@ Tensor expand(const Tensor& x, const Shape& shape_in) {
   if (shape_in.size() < x.shape().size())
     shape_error("expand", "cannot expand " + shape_str(x.shape()) + " to fewer dims " + shape_str(shape_in));
   const int64_t lead = static_cast<int64_t>(shape_in.size() - x.shape().size());
-  Shape shape(shape_in.size()), strides(shape_in.size(), 0), grad_strides(shape_in.size(), 0);
+  Shape shape = shape_in, strides(shape_in.size(), 0), grad_strides(shape_in.size(), 0);
   const Shape cs = contiguous_strides(x.shape());
   for (int64_t i = 0; i < static_cast<int64_t>(shape_in.size()); ++i) {
     const int64_t src = i < lead ? 1 : x.shape()[i - lead];

@@ -22,6 +22,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "core/kernels/gemm.h"
+#include "core/kernels/gemm_row_pointers.h"
 #include "core/npy.h"
 #include "core/ops/ops.h"
 #include "core/random.h"
@@ -104,6 +105,49 @@ TEST(Gemm, matches_naive_all_transposes_odd_sizes) {
         check_gemm<double>(ta, tb, s[0], s[1], s[2], 2.0, 0.25, 1, 1e-13);
         check_gemm<float>(ta, tb, s[0], s[1], s[2], 1.0f, 0.0f, 2, 1e-5);
         check_gemm<float>(ta, tb, s[0], s[1], s[2], 1.5f, 1.0f, 0, 1e-5);
+      }
+}
+
+// ---- row-pointer GEMM (the direct conv's kernel) vs naive ------------------------------
+
+// B's rows are handed over as pointers into one buffer at scattered offsets
+// (as the direct conv does), each readable to the padded width; C has a
+// padded leading dimension whose extra columns must stay untouched.
+template <typename T>
+void check_gemm_row_pointers(int64_t M, int64_t N, int64_t K, bool bias, double tol) {
+  Generator gen(M * 10000 + N * 100 + K);
+  const int64_t padded = gemm_row_pointers_padded<T>(N), ldc = N + 5;
+  std::vector<T> A(M * K), Bbuf((K + 1) * (padded + 7)), b(M), C(M * ldc, T(-7)), Bdense(K * N), R(M * N);
+  for (auto& v : A) v = static_cast<T>(gen.normal());
+  for (auto& v : Bbuf) v = static_cast<T>(gen.normal());
+  for (auto& v : b) v = static_cast<T>(gen.normal());
+  std::vector<const T*> rows(K);
+  for (int64_t k = 0; k < K; ++k) {
+    rows[k] = Bbuf.data() + ((k * 5) % (K + 1)) * (padded + 7) + (k % 7);  // scattered, unaligned
+    for (int64_t j = 0; j < N; ++j) Bdense[k * N + j] = rows[k][j];
+  }
+  gemm_row_pointers<T>(M, N, K, A.data(), K, rows.data(), bias ? b.data() : nullptr, C.data(), ldc);
+  gemm_naive<T>(false, false, M, N, K, T(1), A.data(), K, Bdense.data(), N, T(0), R.data(), N);
+  double scale = 1e-300, err = 0;
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = 0; j < N; ++j) {
+      const double ref = static_cast<double>(R[i * N + j]) + (bias ? static_cast<double>(b[i]) : 0.0);
+      scale = std::max(scale, std::abs(ref));
+      err = std::max(err, std::abs(static_cast<double>(C[i * ldc + j]) - ref));
+    }
+  EXPECT_LE(err, tol * scale) << "M " << M << " N " << N << " K " << K << " bias " << bias;
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = N; j < ldc; ++j) ASSERT_EQ(C[i * ldc + j], T(-7)) << "wrote past column N at " << i << "," << j;
+}
+
+TEST(GemmRowPointers, matches_naive_odd_sizes) {
+  // Rows: 1..17 (every tail of the 8-row blocks); columns: one step (32
+  // floats / 16 doubles) and either side of it; K: 1 to 600.
+  for (int64_t M : {1, 2, 3, 5, 7, 8, 9, 13, 16, 17})
+    for (int64_t N : {1, 15, 16, 17, 31, 32, 33, 100})
+      for (int64_t K : {1, 6, 27, 145, 600}) {
+        check_gemm_row_pointers<double>(M, N, K, (M + N) % 2 == 0, 1e-13);
+        check_gemm_row_pointers<float>(M, N, K, (M + N + K) % 2 == 1, 1e-5);
       }
 }
 
@@ -205,7 +249,7 @@ TEST_F(TorchReference, conv2d) {
     compare(e, "conv2d " + name, {load(name, "x"), load(name, "w"), bias ? load(name, "b") : Tensor()},
             load(name, "y"), [p](const std::vector<Tensor>& t) { return conv2d(t[0], t[1], t[2], p); });
   }
-  EXPECT_GE(e.cases, 9);
+  EXPECT_GE(e.cases, 15);
   std::printf("[forward] conv2d: %d cases vs torch, worst normwise rel err float64 %.2e, float32 %.2e\n", e.cases,
               e.worst64, e.worst32);
 }

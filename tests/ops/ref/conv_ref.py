@@ -30,6 +30,17 @@ CONV = [
     ("bottleneck_256_21", 2, 256, 21, 21, 256, 3, 3, 1, 1, 1, 1, 0),
     ("stem_tiles_3_16", 2, 3, 67, 61, 16, 3, 3, 2, 2, 1, 1, 1),
     ("k1s2_p1", 1, 6, 10, 9, 4, 1, 1, 2, 2, 1, 1, 0),
+    # The direct forward's corners (every conv above but c2f_1x1_odd runs
+    # direct too): output channels not a multiple of 8, widths not a multiple
+    # of 32, strides 1-3, padding wider than the kernel, an image narrower
+    # than the stride, many channels in few bands, and a stem large enough to
+    # split into several row bands.
+    ("direct_s1_oc13", 2, 2, 19, 45, 13, 3, 3, 1, 1, 1, 1, 1),
+    ("direct_s3_p2", 1, 3, 23, 29, 9, 3, 3, 3, 3, 2, 2, 1),
+    ("direct_k5x2_p0x3", 1, 1, 12, 9, 17, 5, 2, 1, 2, 0, 3, 0),
+    ("direct_w1", 2, 2, 5, 1, 3, 3, 3, 2, 2, 1, 1, 1),
+    ("direct_c45_oc19", 1, 45, 11, 70, 19, 3, 3, 1, 1, 1, 1, 1),
+    ("stem_bands_3_16", 1, 3, 130, 262, 16, 3, 3, 2, 2, 1, 1, 1),
 ]
 POOL = [
     # name, N, C, H, W, KH, KW, SH, SW, PH, PW

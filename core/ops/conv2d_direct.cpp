@@ -1,0 +1,121 @@
+// conv2d forward as a direct convolution over "phase planes", instead of
+// im2col + blocked GEMM.
+//
+// Why: im2col writes C*KH*KW values per output pixel and the blocked GEMM
+// then packs them again. For the RGB stem (K = 27, OC = 16) those copies
+// cost more than the 27*16 FMAs they feed (34-38% of sgemm measured), and on
+// every 3x3 YOLOv8n layer and the Translator conv this direct form measured
+// 1.2-2x faster (docs/performance.md). Per band of output rows, the input is
+// copied once into SW planes per (channel, input row), plane s holding the
+// columns (u + qmin)*SW + s, zero outside the image. Every tap (c, kh, kw) of
+// an output row is then one contiguous, shifted row of a plane:
+//   x[c][oh*SH - PH + kh][ow*SW - PW + kw] = plane(c, t, s)[ow + q - qmin]
+//   with kw - PW = q*SW + s (0 <= s < SW), t = oh*SH - PH + kh - (band's first input row)
+// and gemm_row_pointers reads those K rows in place, writing each output row
+// once with the bias already in its accumulators.
+#include "core/ops/conv2d_direct.h"
+
+#include <algorithm>
+#include <cstring>
+
+#include "core/kernels/parallel.h"
+#include "core/kernels/gemm_row_pointers.h"
+
+namespace auxft {
+
+namespace {
+
+int64_t floor_div(int64_t a, int64_t b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+int64_t ceil_div(int64_t a, int64_t b) { return (a + b - 1) / b; }
+
+// Where the taps land in the planes (see the file comment).
+struct PlaneGeom {
+  int64_t qmin, qmax;  // range of q over kw
+  int64_t width;       // plane row length: padded(OW) + qmax - qmin
+  int64_t band_rows;   // R: output rows per work item
+  int64_t in_rows;     // input rows a band reads: (R - 1)*SH + KH
+
+  template <typename T>
+  static PlaneGeom make(const ConvGeom& g) {
+    PlaneGeom p{};
+    p.qmin = floor_div(-g.PW, g.SW);
+    p.qmax = floor_div(g.KW - 1 - g.PW, g.SW);
+    p.width = gemm_row_pointers_padded<T>(g.OW) + p.qmax - p.qmin;
+    // Bands of ~128 KiB of planes (they stay in L2 while the band's rows are
+    // computed), but at least 4 items per thread for balance at batch 1.
+    const int64_t row_bytes = g.C * g.SH * g.SW * p.width * static_cast<int64_t>(sizeof(T));
+    p.band_rows = std::clamp<int64_t>(128 * 1024 / std::max<int64_t>(row_bytes, 1), 1, g.OH);
+    p.band_rows = std::max<int64_t>(1, std::min(p.band_rows, g.OH / (4 * num_threads())));
+    p.in_rows = (p.band_rows - 1) * g.SH + g.KH;
+    return p;
+  }
+};
+
+// planes[(c*in_rows + t)*SW + s][u] for the band starting at input row ih0.
+template <typename T>
+void build_planes(const T* x, const ConvGeom& g, const PlaneGeom& pg, int64_t ih0, T* planes) {
+  for (int64_t c = 0; c < g.C; ++c)
+    for (int64_t t = 0; t < pg.in_rows; ++t) {
+      T* row = planes + (c * pg.in_rows + t) * g.SW * pg.width;
+      const int64_t ih = ih0 + t;
+      if (ih < 0 || ih >= g.H) {
+        std::fill(row, row + g.SW * pg.width, T(0));
+        continue;
+      }
+      const T* src = x + (c * g.H + ih) * g.W;
+      for (int64_t s = 0; s < g.SW; ++s) {
+        T* dst = row + s * pg.width;
+        // u holds column (u + qmin)*SW + s: inside the image for u in [lo, hi).
+        const int64_t lo = std::min(-pg.qmin, pg.width);
+        const int64_t hi = s < g.W ? std::clamp((g.W - 1 - s) / g.SW - pg.qmin + 1, lo, pg.width) : lo;
+        std::fill(dst, dst + lo, T(0));
+        const T* in = src + s;  // column (lo + qmin)*SW + s = s
+        T* d = dst + lo;
+        const int64_t n = hi - lo;
+        if (g.SW == 1) {
+          std::memcpy(d, in, static_cast<size_t>(n) * sizeof(T));
+        } else if (g.SW == 2) {
+          for (int64_t i = 0; i < n; ++i) d[i] = in[2 * i];  // compile-time stride: vectorises
+        } else {
+          for (int64_t i = 0; i < n; ++i) d[i] = in[i * g.SW];
+        }
+        std::fill(dst + hi, dst + pg.width, T(0));
+      }
+    }
+}
+
+}  // namespace
+
+template <typename T>
+void conv2d_forward_direct(T* out, const T* x, const T* w, const T* b, int64_t N, int64_t OC, const ConvGeom& g) {
+  const int64_t P = g.pixels(), K = g.C * g.kernel_area();
+  const PlaneGeom pg = PlaneGeom::make<T>(g);
+  const int64_t bands = ceil_div(g.OH, pg.band_rows);
+  const size_t plane_elems = static_cast<size_t>(g.C * pg.in_rows * g.SW * pg.width);
+  parallel_items(N * bands, OC * K * pg.band_rows * g.OW, [&](int64_t item) {
+    const int64_t n = item / bands, oh0 = (item % bands) * pg.band_rows;
+    const int64_t oh1 = std::min(g.OH, oh0 + pg.band_rows);
+    T* planes = thread_workspace<T>(0, plane_elems);
+    build_planes(x + n * g.C * g.H * g.W, g, pg, oh0 * g.SH - g.PH, planes);
+    const T** rows = static_cast<const T**>(thread_workspace_bytes(1, sizeof(T*) * static_cast<size_t>(K)));
+    for (int64_t oh = oh0; oh < oh1; ++oh) {
+      int64_t k = 0;
+      for (int64_t c = 0; c < g.C; ++c)
+        for (int64_t kh = 0; kh < g.KH; ++kh) {
+          const int64_t t = (oh - oh0) * g.SH + kh;
+          for (int64_t kw = 0; kw < g.KW; ++kw, ++k) {
+            const int64_t q = floor_div(kw - g.PW, g.SW), s = kw - g.PW - q * g.SW;
+            rows[k] = planes + ((c * pg.in_rows + t) * g.SW + s) * pg.width + (q - pg.qmin);
+          }
+        }
+      gemm_row_pointers<T>(OC, g.OW, K, w, K, rows, b, out + n * OC * P + oh * g.OW, P);
+    }
+  });
+}
+
+template void conv2d_forward_direct<float>(float*, const float*, const float*, const float*, int64_t, int64_t,
+                                           const ConvGeom&);
+template void conv2d_forward_direct<double>(double*, const double*, const double*, const double*, int64_t, int64_t,
+                                            const ConvGeom&);
+
+}  // namespace auxft
