@@ -1,5 +1,5 @@
 // A GEMM whose B is given as row pointers and is read in place, unpacked:
-// C = A B + bias. The kernel of the direct convolution (core/ops/conv2d_direct.cpp),
+// C = A B + bias (or C += A B + bias). The kernel of the direct convolution (core/ops/conv2d_direct.cpp),
 // where each B row is a shifted row of the input instead of an im2col row.
 //
 // Why not the blocked GEMM (gemm.h) on an im2col matrix: im2col writes
@@ -14,7 +14,8 @@
 // Layout (row-major, leading dimensions as in gemm.h):
 //   A: M x K, lda >= K.  C: M x N, ldc >= N.
 //   B: K x N as K row pointers, B[k][j].
-//   bias: M values or null (then 0). C is overwritten, never read.
+//   bias: M values or null (then 0). accumulate == false: C is overwritten,
+//   never read; true: C += A B + bias.
 // Every B row must be readable up to column gemm_row_pointers_padded<T>(N) - 1
 // (the caller pads its buffers): the last column step is loaded whole and
 // only its first N columns are stored.
@@ -41,6 +42,6 @@ constexpr int64_t gemm_row_pointers_padded(int64_t n) {
 
 template <typename T>
 void gemm_row_pointers(int64_t M, int64_t N, int64_t K, const T* A, int64_t lda, const T* const* B, const T* bias,
-                       T* C, int64_t ldc);
+                       T* C, int64_t ldc, bool accumulate = false);
 
 }  // namespace auxft

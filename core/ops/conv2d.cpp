@@ -209,7 +209,12 @@ struct Conv2dNode : Node {
       if (dinp.size() > 2 && dinp[2].defined())
         conv2d_backward_bias<T>(dinp[2].data<T>(), d, N, OC, g.pixels());
       if (dinp[1].defined()) conv2d_backward_weight<T>(dinp[1].data<T>(), d, x.data<T>(), N, OC, g);
-      if (dinp[0].defined()) conv2d_backward_input<T>(dinp[0].data<T>(), d, w.data<T>(), N, OC, g);
+      if (dinp[0].defined()) {
+        if (conv2d_input_grad_is_direct(g))
+          conv2d_backward_input_direct<T>(dinp[0].data<T>(), d, w.data<T>(), N, OC, g);
+        else
+          conv2d_backward_input<T>(dinp[0].data<T>(), d, w.data<T>(), N, OC, g);
+      }
     });
   }
   void release_saved() override {

@@ -19,6 +19,7 @@
 #include <cstring>
 
 #include "core/kernels/parallel.h"
+#include "core/tensor.h"
 #include "core/kernels/gemm_row_pointers.h"
 
 namespace auxft {
@@ -84,10 +85,10 @@ void build_planes(const T* x, const ConvGeom& g, const PlaneGeom& pg, int64_t ih
     }
 }
 
-}  // namespace
-
+// out = conv(x, w) + b, or out += that (accumulate).
 template <typename T>
-void conv2d_forward_direct(T* out, const T* x, const T* w, const T* b, int64_t N, int64_t OC, const ConvGeom& g) {
+void direct_conv(T* out, const T* x, const T* w, const T* b, int64_t N, int64_t OC, const ConvGeom& g,
+                 bool accumulate) {
   const int64_t P = g.pixels(), K = g.C * g.kernel_area();
   const PlaneGeom pg = PlaneGeom::make<T>(g);
   const int64_t bands = ceil_div(g.OH, pg.band_rows);
@@ -108,14 +109,48 @@ void conv2d_forward_direct(T* out, const T* x, const T* w, const T* b, int64_t N
             rows[k] = planes + ((c * pg.in_rows + t) * g.SW + s) * pg.width + (q - pg.qmin);
           }
         }
-      gemm_row_pointers<T>(OC, g.OW, K, w, K, rows, b, out + n * OC * P + oh * g.OW, P);
+      gemm_row_pointers<T>(OC, g.OW, K, w, K, rows, b, out + n * OC * P + oh * g.OW, P, accumulate);
     }
   });
+}
+
+}  // namespace
+
+template <typename T>
+void conv2d_forward_direct(T* out, const T* x, const T* w, const T* b, int64_t N, int64_t OC, const ConvGeom& g) {
+  direct_conv(out, x, w, b, N, OC, g, /*accumulate=*/false);
+}
+
+bool conv2d_input_grad_is_direct(const ConvGeom& g) {
+  return g.SH == 1 && g.SW == 1 && g.PH <= g.KH - 1 && g.PW <= g.KW - 1 && g.kernel_area() > 1;
+}
+
+// Stride 1: dx[c][ih][iw] = sum_{o,kh,kw} dout[o][ih + PH - kh][iw + PW - kw] w[o][c][kh][kw]
+// (dout = 0 outside OH x OW) is the stride-1 conv of dout with the weights
+// flipped in both taps and transposed in channels, w'[c][o][kh'][kw'] =
+// w[o][c][KH-1-kh'][KW-1-kw'], and padding KH-1-PH, KW-1-PW: its output is
+// H x W again.
+template <typename T>
+void conv2d_backward_input_direct(T* dx, const T* dout, const T* w, int64_t N, int64_t OC, const ConvGeom& g) {
+  const int64_t KK = g.kernel_area();
+  Tensor flipped = Tensor::empty({g.C, OC * KK}, DTypeOf<T>::value);  // from the allocator cache
+  T* wf = flipped.data<T>();
+  for (int64_t o = 0; o < OC; ++o)
+    for (int64_t c = 0; c < g.C; ++c)
+      for (int64_t kh = 0; kh < g.KH; ++kh)
+        for (int64_t kw = 0; kw < g.KW; ++kw)
+          wf[(c * OC + o) * KK + (g.KH - 1 - kh) * g.KW + (g.KW - 1 - kw)] = w[((o * g.C + c) * g.KH + kh) * g.KW + kw];
+  const ConvGeom t{OC, g.OH, g.OW, g.KH, g.KW, 1, 1, g.KH - 1 - g.PH, g.KW - 1 - g.PW, g.H, g.W};
+  direct_conv(dx, dout, wf, static_cast<const T*>(nullptr), N, g.C, t, /*accumulate=*/true);
 }
 
 template void conv2d_forward_direct<float>(float*, const float*, const float*, const float*, int64_t, int64_t,
                                            const ConvGeom&);
 template void conv2d_forward_direct<double>(double*, const double*, const double*, const double*, int64_t, int64_t,
                                             const ConvGeom&);
+template void conv2d_backward_input_direct<float>(float*, const float*, const float*, int64_t, int64_t,
+                                                  const ConvGeom&);
+template void conv2d_backward_input_direct<double>(double*, const double*, const double*, int64_t, int64_t,
+                                                   const ConvGeom&);
 
 }  // namespace auxft

@@ -9,12 +9,11 @@
 // Tolerances: float64 1e-12, float32 (inputs rounded to float32, compared
 // with the float64 reference) 1e-5.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
+#include <exception>
 #include <fstream>
 #include <functional>
 #include <limits>
@@ -26,6 +25,7 @@
 #include "core/npy.h"
 #include "core/ops/ops.h"
 #include "core/random.h"
+#include "tests/support/reference.h"
 
 namespace auxft {
 namespace {
@@ -112,12 +112,17 @@ TEST(Gemm, matches_naive_all_transposes_odd_sizes) {
 
 // B's rows are handed over as pointers into one buffer at scattered offsets
 // (as the direct conv does), each readable to the padded width; C has a
-// padded leading dimension whose extra columns must stay untouched.
+// padded leading dimension whose extra columns must stay untouched; with
+// accumulate, C's previous values are added (the direct input gradient).
 template <typename T>
-void check_gemm_row_pointers(int64_t M, int64_t N, int64_t K, bool bias, double tol) {
+void check_gemm_row_pointers(int64_t M, int64_t N, int64_t K, bool bias, bool accumulate, double tol) {
   Generator gen(M * 10000 + N * 100 + K);
   const int64_t padded = gemm_row_pointers_padded<T>(N), ldc = N + 5;
   std::vector<T> A(M * K), Bbuf((K + 1) * (padded + 7)), b(M), C(M * ldc, T(-7)), Bdense(K * N), R(M * N);
+  std::vector<T> C0(M * ldc);  // accumulate: what C held before
+  for (int64_t i = 0; i < M * ldc; ++i) C0[i] = C[i] = accumulate ? static_cast<T>(gen.normal()) : T(-7);
+  for (int64_t i = 0; i < M; ++i)
+    for (int64_t j = N; j < ldc; ++j) C0[i * ldc + j] = C[i * ldc + j] = T(-7);
   for (auto& v : A) v = static_cast<T>(gen.normal());
   for (auto& v : Bbuf) v = static_cast<T>(gen.normal());
   for (auto& v : b) v = static_cast<T>(gen.normal());
@@ -126,16 +131,18 @@ void check_gemm_row_pointers(int64_t M, int64_t N, int64_t K, bool bias, double 
     rows[k] = Bbuf.data() + ((k * 5) % (K + 1)) * (padded + 7) + (k % 7);  // scattered, unaligned
     for (int64_t j = 0; j < N; ++j) Bdense[k * N + j] = rows[k][j];
   }
-  gemm_row_pointers<T>(M, N, K, A.data(), K, rows.data(), bias ? b.data() : nullptr, C.data(), ldc);
+  gemm_row_pointers<T>(M, N, K, A.data(), K, rows.data(), bias ? b.data() : nullptr, C.data(), ldc, accumulate);
   gemm_naive<T>(false, false, M, N, K, T(1), A.data(), K, Bdense.data(), N, T(0), R.data(), N);
   double scale = 1e-300, err = 0;
   for (int64_t i = 0; i < M; ++i)
     for (int64_t j = 0; j < N; ++j) {
-      const double ref = static_cast<double>(R[i * N + j]) + (bias ? static_cast<double>(b[i]) : 0.0);
+      const double ref = static_cast<double>(R[i * N + j]) + (bias ? static_cast<double>(b[i]) : 0.0) +
+                         (accumulate ? static_cast<double>(C0[i * ldc + j]) : 0.0);
       scale = std::max(scale, std::abs(ref));
       err = std::max(err, std::abs(static_cast<double>(C[i * ldc + j]) - ref));
     }
-  EXPECT_LE(err, tol * scale) << "M " << M << " N " << N << " K " << K << " bias " << bias;
+  EXPECT_LE(err, tol * scale) << "M " << M << " N " << N << " K " << K << " bias " << bias << " accumulate "
+                              << accumulate;
   for (int64_t i = 0; i < M; ++i)
     for (int64_t j = N; j < ldc; ++j) ASSERT_EQ(C[i * ldc + j], T(-7)) << "wrote past column N at " << i << "," << j;
 }
@@ -146,23 +153,12 @@ TEST(GemmRowPointers, matches_naive_odd_sizes) {
   for (int64_t M : {1, 2, 3, 5, 7, 8, 9, 13, 16, 17})
     for (int64_t N : {1, 15, 16, 17, 31, 32, 33, 100})
       for (int64_t K : {1, 6, 27, 145, 600}) {
-        check_gemm_row_pointers<double>(M, N, K, (M + N) % 2 == 0, 1e-13);
-        check_gemm_row_pointers<float>(M, N, K, (M + N + K) % 2 == 1, 1e-5);
+        check_gemm_row_pointers<double>(M, N, K, (M + N) % 2 == 0, K % 2 == 0, 1e-13);
+        check_gemm_row_pointers<float>(M, N, K, (M + N + K) % 2 == 1, K % 2 == 1, 1e-5);
       }
 }
 
 // ---- torch references ------------------------------------------------------------
-
-// Runs the reference script with the python3 on PATH, or with Debian's
-// (python3-torch) when a pyenv shim on PATH hides it. True on success.
-bool run_reference_script(const std::string& dir, std::string& tried) {
-  for (const char* py : {"python3", "/usr/bin/python3"}) {
-    const std::string cmd = std::string(py) + " " AUXFT_SOURCE_DIR "/tests/ops/ref/conv_ref.py " + dir;
-    tried += (tried.empty() ? "" : "; ") + cmd;
-    if (std::system((cmd + " 2> " + dir + ".stderr").c_str()) == 0) return true;
-  }
-  return false;
-}
 
 struct RefErrors {
   double worst64 = 0, worst32 = 0;
@@ -201,18 +197,14 @@ void compare(RefErrors& e, const std::string& name, const std::vector<Tensor>& i
 
 class TorchReference : public ::testing::Test {
  protected:
+  // The reference outputs, cached in the build tree (tests/support/reference.h);
+  // a failing script fails every test below with its command.
   static void SetUpTestSuite() {
-    dir_ = ::testing::TempDir() + "/conv_ref_" + std::to_string(getpid());
-    std::string tried;
-    if (!run_reference_script(dir_, tried)) {
-      std::ifstream err(dir_ + ".stderr");
-      std::stringstream msg;
-      msg << err.rdbuf();
-      error_ = "reference script failed (needs python3 with torch and numpy): " + tried + "\n" + msg.str();
+    try {
+      dir_ = testing::reference_dir("tests/ops/ref/conv_ref.py");
+    } catch (const std::exception& e) {
+      error_ = e.what();
     }
-  }
-  static void TearDownTestSuite() {
-    if (!dir_.empty()) std::system(("rm -rf " + dir_ + " " + dir_ + ".stderr").c_str());
   }
   // Manifest lines of one kind, split into name and integers.
   static std::vector<std::pair<std::string, std::vector<int64_t>>> cases(const std::string& kind) {
