@@ -3,32 +3,18 @@
 // 1e-12 relative, float32 results to 1e-6 relative), plus hand-computed
 // cases and a long float32 run through the vectorised / threaded paths.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
-#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
 
 #include "core/npy.h"
 #include "core/ops/ops.h"
+#include "tests/support/reference.h"
 
 namespace auxft {
 namespace {
-
-// The first interpreter that can import torch and numpy: the one on PATH, or
-// Debian's (python3-torch), which a pyenv shim on PATH may hide.
-std::string python_with_torch() {
-  for (const char* py : {"python3", "/usr/bin/python3"}) {
-    const std::string cmd = std::string(py) +
-                            " -c \"import importlib.util as u, sys; "
-                            "sys.exit(u.find_spec('torch') is None or u.find_spec('numpy') is None)\"" +
-                            " > /dev/null 2>&1";
-    if (std::system(cmd.c_str()) == 0) return py;
-  }
-  return "";
-}
 
 Reduction parse_reduction(const std::string& s) {
   if (s == "mean") return Reduction::mean;
@@ -49,11 +35,8 @@ Tensor run_case(const std::string& op, const Tensor& x, const Tensor& t, int64_t
 }
 
 TEST(ElementwiseForward, matches_torch_reference) {
-  const std::string py = python_with_torch();
-  ASSERT_FALSE(py.empty()) << "no python3 with torch and numpy (python3-torch) found";
-  const std::string dir = ::testing::TempDir() + "/elementwise_ref_" + std::to_string(getpid());
-  const std::string cmd = py + " " AUXFT_SOURCE_DIR "/tests/ops/ref/elementwise_ref.py " + dir;
-  ASSERT_EQ(std::system(cmd.c_str()), 0) << "reference script failed: " << cmd;
+  // Cached in the build tree; a failing script throws with its command (a test failure).
+  const std::string dir = testing::reference_dir("tests/ops/ref/elementwise_ref.py");
   std::ifstream manifest(dir + "/manifest.txt");
   ASSERT_TRUE(manifest.good()) << "no manifest in " << dir;
   std::string line;
@@ -91,7 +74,6 @@ TEST(ElementwiseForward, matches_torch_reference) {
   }
   EXPECT_GE(cases, 50);
   std::printf("[forward] %d cases vs torch: worst rel err float64 %.2e, float32 %.2e\n", cases, worst64, worst32);
-  std::system(("rm -rf " + dir).c_str());
 }
 
 // ---- hand-computed ---------------------------------------------------------

@@ -8,7 +8,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -17,6 +16,7 @@
 #include "core/ops/interpolate_separable.h"
 #include "core/ops/ops.h"
 #include "core/random.h"
+#include "tests/support/reference.h"
 
 #ifdef AUXFT_HAVE_OPENCV
 #include <opencv2/imgproc.hpp>
@@ -185,20 +185,6 @@ TEST(InterpolateForward, area_matches_opencv_inter_area_integer_factors) {
 
 // ---- (c) torch 1.13 ----------------------------------------------------------
 
-// The first interpreter that can import torch and numpy: the one on PATH, or
-// Debian's (python3-torch), which a pyenv shim on PATH may hide.
-std::string python_with_torch() {
-  for (const char* py : {"python3", "/usr/bin/python3"}) {
-    // find_spec locates the packages without importing them (torch's import takes seconds).
-    const std::string cmd = std::string(py) +
-                            " -c \"import importlib.util as u, sys; "
-                            "sys.exit(u.find_spec('torch') is None or u.find_spec('numpy') is None)\"" +
-                            " > /dev/null 2>&1";
-    if (std::system(cmd.c_str()) == 0) return py;
-  }
-  return "";
-}
-
 struct RefCase {
   std::string name, mode;
   int align = -1;
@@ -222,11 +208,8 @@ double max_rel_err(const Tensor& a, const Tensor& b) {
 }
 
 TEST(InterpolateForward, matches_torch_reference) {
-  const std::string py = python_with_torch();
-  ASSERT_FALSE(py.empty()) << "no python3 with torch and numpy (python3-torch) found";
-  const std::string dir = ::testing::TempDir() + "/interpolate_ref";
-  const std::string cmd = py + " " AUXFT_SOURCE_DIR "/tests/ops/ref/interpolate_ref.py " + dir;
-  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  // Cached in the build tree; a failing script throws with its command (a test failure).
+  const std::string dir = testing::reference_dir("tests/ops/ref/interpolate_ref.py");
   std::ifstream manifest(dir + "/manifest.txt");
   ASSERT_TRUE(manifest.good()) << dir;
   std::string line;

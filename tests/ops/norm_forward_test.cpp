@@ -10,51 +10,31 @@
 
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
-#include <filesystem>
-#include <fstream>
+#include <exception>
 #include <string>
-
-#include <unistd.h>
 
 #include "core/kernels/parallel.h"
 #include "core/npy.h"
 #include "core/ops/ops.h"
 #include "core/random.h"
+#include "tests/support/reference.h"
 
 namespace auxft {
 namespace {
 
 class NormRef : public ::testing::Test {
  protected:
-  // Runs the reference script once: ctest runs every TEST in its own process,
-  // and importing torch takes seconds, so the .npy files are cached in a
-  // directory keyed by the script's size and mtime (an edited script gets a
-  // fresh one). Each process writes into its own temporary directory and
-  // renames it into place, so concurrent ctest -j runs never read half-written files.
+  // Runs the reference script once (tests/support/reference.h caches its
+  // outputs in the build tree across ctest's one-process-per-TEST runs); a
+  // failing script fails every test below with its command.
   static void SetUpTestSuite() {
-    namespace fs = std::filesystem;
-    const fs::path script = AUXFT_SOURCE_DIR "/tests/ops/ref/norm_ref.py";
-    std::error_code ec;
-    const auto stamp = fs::last_write_time(script, ec).time_since_epoch().count();
-    dir_ = ::testing::TempDir() + "auxft_norm_ref_" + std::to_string(fs::file_size(script, ec)) + "_" +
-           std::to_string(stamp);
-    if (fs::exists(dir_ + "/done", ec)) {
-      script_rc_ = 0;
-      return;
+    try {
+      dir_ = testing::reference_dir("tests/ops/ref/norm_ref.py");
+    } catch (const std::exception& e) {
+      error_ = e.what();
     }
-    const std::string tmp = dir_ + ".tmp" + std::to_string(::getpid());
-    // Debian's python3 has torch; a pyenv shim earlier on PATH may not.
-    const char* python =
-        std::system("/usr/bin/python3 -c 'import torch' >/dev/null 2>&1") == 0 ? "/usr/bin/python3" : "python3";
-    const std::string cmd = std::string(python) + " '" + script.string() + "' '" + tmp + "'";
-    script_rc_ = std::system(cmd.c_str());
-    if (script_rc_ != 0) return;
-    std::ofstream(tmp + "/done") << "ok\n";
-    fs::rename(tmp, dir_, ec);
-    if (ec) dir_ = tmp;  // another process got there first: use our own copy
   }
-  void SetUp() override { ASSERT_EQ(script_rc_, 0) << "reference script failed (needs torch): " << dir_; }
+  void SetUp() override { ASSERT_TRUE(error_.empty()) << error_; }
 
   static Tensor load(const std::string& name) { return load_npy(dir_ + "/" + name + ".npy"); }
 
@@ -71,11 +51,9 @@ class NormRef : public ::testing::Test {
     std::printf("[norm_ref] %-28s max err %.2e (tol %.0e)\n", what.c_str(), worst, tol);
   }
 
-  static std::string dir_;
-  static int script_rc_;
+  static std::string dir_, error_;
 };
-std::string NormRef::dir_;
-int NormRef::script_rc_ = -1;
+std::string NormRef::dir_, NormRef::error_;
 
 // Training mode: output, and the running stats updated in place.
 TEST_F(NormRef, batch_norm2d_training_updates_running_stats) {
