@@ -26,6 +26,11 @@ constexpr int64_t kKBlock = 64;
 // One column step of C's row c (n <= 2L columns valid) to/from two vectors.
 template <typename T, typename V, int64_t L>
 void load_step(const T* c, int64_t n, V& v0, V& v1) {
+  if (n == 2 * L) {  // fixed-size copies: inlined as vector loads (a variable one is a libc call)
+    std::memcpy(&v0, c, sizeof(V));
+    std::memcpy(&v1, c + L, sizeof(V));
+    return;
+  }
   T tmp[2 * L] = {};
   std::memcpy(tmp, c, static_cast<size_t>(n) * sizeof(T));
   std::memcpy(&v0, tmp, sizeof(V));
