@@ -11,7 +11,8 @@
 // Each number is the median of several timed runs after a warm-up run.
 // Usage: bench_core [--quick] [--only SUBSTR] [--threads N]
 //   --quick: 2 timed runs instead of 7; --only: just the conv layers whose
-//   name contains SUBSTR (and the 1024^3 sgemm); --threads: just that count.
+//   name contains SUBSTR (and the 1024^3 sgemm); --threads: that thread count
+//   only (default: 2, then 1).
 // On a shared machine, give it the CPUs first (see docs/performance.md):
 //   setsid sh -c 'echo -20 > /proc/self/autogroup; exec build/bench/bench_core'
 // otherwise a 2-thread wall-clock run mostly measures the other users.
@@ -209,6 +210,9 @@ void run_threads(int threads) {
       threads);
   const SgemmRef ref;
   char b1[16], b2[16];
+  if (g_only && std::none_of(std::begin(kCases), std::end(kCases),
+                             [](const ConvCase& c) { return std::strstr(c.name, g_only) != nullptr; }))
+    std::printf("| (no conv layer name contains \"%s\") | | | | | | | |\n", g_only);
   for (int64_t N : {1, 4}) {
     if (g_only) {
       for (const ConvCase& c : kCases) {
@@ -260,7 +264,13 @@ int main(int argc, char** argv) {
     } else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) {
       g_only = argv[++i];
     } else if (std::strcmp(argv[i], "--threads") == 0 && i + 1 < argc) {
-      only_threads = std::atoi(argv[++i]);
+      char* end = nullptr;
+      const long n = std::strtol(argv[++i], &end, 10);
+      if (*argv[i] == '\0' || *end != '\0' || n < 1 || n > 1024) {
+        std::fprintf(stderr, "bench_core: --threads expects a positive integer, got '%s'\n", argv[i]);
+        return 2;
+      }
+      only_threads = static_cast<int>(n);
     } else {
       std::fprintf(stderr, "usage: bench_core [--quick] [--only SUBSTR] [--threads N]\n");
       return 2;
@@ -272,8 +282,11 @@ int main(int argc, char** argv) {
   std::printf("conv FLOPs = 2*N*OC*C*KH*KW*OH*OW (fwd); bwd = dx + dW = 2x fwd (stem: dW only, 1x).\n");
   std::printf("%% sgemm: median over runs of conv GFLOP/s / sgemm 1024^3 GFLOP/s timed just before it.\n");
   const double t0 = now_s();
-  for (int threads : {2, 1})
-    if (only_threads == 0 || threads == only_threads) run_threads(threads);
+  if (only_threads > 0) {
+    run_threads(only_threads);
+  } else {
+    for (int threads : {2, 1}) run_threads(threads);
+  }
   std::printf("\n(total bench time %.1f s; load average at end: %s)\n", now_s() - t0, load_average().c_str());
   return 0;
 }
