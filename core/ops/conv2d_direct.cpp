@@ -1,5 +1,6 @@
-// conv2d forward as a direct convolution over "phase planes", instead of
-// im2col + blocked GEMM.
+// conv2d as a direct convolution over "phase planes", instead of im2col +
+// blocked GEMM: the forward of every non-1x1 conv, and the input gradient of
+// stride-1 convs (a stride-1 conv of dout, see conv2d_backward_input_direct).
 //
 // Why: im2col writes C*KH*KW values per output pixel and the blocked GEMM
 // then packs them again. For the RGB stem (K = 27, OC = 16) those copies
@@ -18,9 +19,9 @@
 #include <algorithm>
 #include <cstring>
 
+#include "core/kernels/gemm_row_pointers.h"
 #include "core/kernels/parallel.h"
 #include "core/tensor.h"
-#include "core/kernels/gemm_row_pointers.h"
 
 namespace auxft {
 

@@ -22,13 +22,9 @@ AxisTable area_table(int64_t in, int64_t out) {
   // arithmetic so that exact multiples land on the right cell.
   auto start = [&](int64_t o) { return (o / out) * in + ((o % out) * in) / out; };
   auto end = [&](int64_t o) { return 1 + ((o + 1) * in - 1) / out; };
-  AxisTable t;
-  t.in = in;
-  t.out = out;
-  for (int64_t o = 0; o < out; ++o) t.taps = std::max(t.taps, end(o) - start(o));
-  t.index.assign(static_cast<size_t>(out * t.taps), 0);
-  t.weight.assign(static_cast<size_t>(out * t.taps), 0.0);
-  t.count.assign(static_cast<size_t>(out), 0);
+  int64_t taps = 0;
+  for (int64_t o = 0; o < out; ++o) taps = std::max(taps, end(o) - start(o));
+  AxisTable t = AxisTable::zeros(in, out, taps, 0);
   for (int64_t o = 0; o < out; ++o) {
     const int64_t s = start(o), e = end(o);
     t.count[o] = static_cast<int32_t>(e - s);

@@ -37,16 +37,8 @@ double cubic2(double z) { return ((kCubicA * z - 5.0 * kCubicA) * z + 8.0 * kCub
 }  // namespace
 
 AxisTable cubic_table(int64_t in, int64_t out, bool align_corners, std::optional<double> scale) {
-  AxisTable t;
-  t.in = in;
-  t.out = out;
-  t.taps = 4;
-  t.index.assign(static_cast<size_t>(4 * out), 0);
-  t.weight.assign(static_cast<size_t>(4 * out), 0.0);
-  t.count.assign(static_cast<size_t>(out), 4);
-  const double step = align_corners ? (out > 1 ? static_cast<double>(in - 1) / static_cast<double>(out - 1) : 0.0)
-                      : (scale && *scale > 0.0) ? 1.0 / *scale
-                                                : static_cast<double>(in) / static_cast<double>(out);
+  AxisTable t = AxisTable::zeros(in, out, 4, 4);
+  const double step = source_step(in, out, align_corners, scale);
   for (int64_t d = 0; d < out; ++d) {
     const double src = align_corners ? step * static_cast<double>(d)
                                      : step * (static_cast<double>(d) + 0.5) - 0.5;

@@ -22,17 +22,8 @@ namespace auxft {
 namespace interp {
 
 AxisTable linear_table(int64_t in, int64_t out, bool align_corners, std::optional<double> scale) {
-  AxisTable t;
-  t.in = in;
-  t.out = out;
-  t.taps = 2;
-  t.index.assign(static_cast<size_t>(2 * out), 0);
-  t.weight.assign(static_cast<size_t>(2 * out), 0.0);
-  t.count.assign(static_cast<size_t>(out), 2);
-  // area_pixel_compute_scale: the step between consecutive source coordinates.
-  const double step = align_corners ? (out > 1 ? static_cast<double>(in - 1) / static_cast<double>(out - 1) : 0.0)
-                      : (scale && *scale > 0.0) ? 1.0 / *scale
-                                                : static_cast<double>(in) / static_cast<double>(out);
+  AxisTable t = AxisTable::zeros(in, out, 2, 2);
+  const double step = source_step(in, out, align_corners, scale);
   for (int64_t d = 0; d < out; ++d) {
     int64_t i0 = d, i1 = d;
     double l1 = 0.0;

@@ -105,22 +105,34 @@ void cols_adjoint(T* din, const T* dout, const Taps<T>& t, int64_t R, int64_t W,
   }
 }
 
-// The column pass is the slow (gather) one, so run it on the smaller of the
-// two row counts: first when rows are upsampled (H <= OH), else last.
-bool columns_first(const AxisTable& rows) { return rows.in <= rows.out; }
+// Both passes' tables, their order and the per-plane cost, shared by the
+// forward and its adjoint. The column pass is the slow (gather) one, so it
+// runs on the smaller of the two row counts: first when rows are upsampled
+// (H <= OH, scratch (H, OW)), else last (scratch (OH, W)).
+template <typename T>
+struct Passes {
+  int64_t H, OH, W, OW;
+  Taps<T> rows, cols;
+  bool cfirst;
+
+  Passes(const AxisTable& rows_t, const AxisTable& cols_t)
+      : H(rows_t.in), OH(rows_t.out), W(cols_t.in), OW(cols_t.out), rows(rows_t), cols(cols_t),
+        cfirst(rows_t.in <= rows_t.out) {}
+  int64_t cost() const {
+    return cfirst ? H * OW * cols.taps + OH * OW * rows.taps : OH * W * rows.taps + OH * OW * cols.taps;
+  }
+  size_t scratch() const { return static_cast<size_t>(cfirst ? H * OW : OH * W); }
+};
 
 // x (P,H,W) -> out (P,OH,OW), P = N*C planes, all contiguous.
 template <typename T>
 void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_t,
                       const AxisTable& cols_t) {
-  const int64_t H = rows_t.in, OH = rows_t.out, W = cols_t.in, OW = cols_t.out;
-  const Taps<T> rows(rows_t), cols(cols_t);
-  const bool cfirst = columns_first(rows_t);
-  const int64_t cost = cfirst ? H * OW * cols.taps + OH * OW * rows.taps
-                              : OH * W * rows.taps + OH * OW * cols.taps;
-  parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
+  const Passes<T> ps(rows_t, cols_t);
+  const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
+  parallel_for(planes, ps.cost(), [&](int64_t p0, int64_t p1) {
     // One scratch plane per thread block, reused for all of its planes.
-    std::vector<T> tmp(static_cast<size_t>(cfirst ? H * OW : OH * W));
+    std::vector<T> tmp(ps.scratch());
     for (int64_t p = p0; p < p1; ++p) {
       const T* xp = x + p * H * W;
       T* op = out + p * OH * OW;
@@ -140,13 +152,10 @@ void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_
 template <typename T>
 void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& rows_t,
                        const AxisTable& cols_t) {
-  const int64_t H = rows_t.in, OH = rows_t.out, W = cols_t.in, OW = cols_t.out;
-  const Taps<T> rows(rows_t), cols(cols_t);
-  const bool cfirst = columns_first(rows_t);
-  const int64_t cost = cfirst ? H * OW * cols.taps + OH * OW * rows.taps
-                              : OH * W * rows.taps + OH * OW * cols.taps;
-  parallel_for(planes, cost, [&](int64_t p0, int64_t p1) {
-    std::vector<T> dtmp(static_cast<size_t>(cfirst ? H * OW : OH * W));
+  const Passes<T> ps(rows_t, cols_t);
+  const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
+  parallel_for(planes, ps.cost(), [&](int64_t p0, int64_t p1) {
+    std::vector<T> dtmp(ps.scratch());
     for (int64_t p = p0; p < p1; ++p) {
       const T* gp = dout + p * OH * OW;
       T* dp = dinp + p * H * W;

@@ -27,7 +27,26 @@ struct AxisTable {
   std::vector<int64_t> index;
   std::vector<double> weight;
   std::vector<int32_t> count;
+
+  // in -> out with `taps` zeroed entries per output, each counting `count`.
+  static AxisTable zeros(int64_t in, int64_t out, int64_t taps, int32_t count) {
+    AxisTable t;
+    t.in = in;
+    t.out = out;
+    t.taps = taps;
+    t.index.assign(static_cast<size_t>(out * taps), 0);
+    t.weight.assign(static_cast<size_t>(out * taps), 0.0);
+    t.count.assign(static_cast<size_t>(out), count);
+    return t;
+  }
 };
+
+// torch's area_pixel_compute_scale for the linear and cubic modes: the step
+// between consecutive source coordinates.
+inline double source_step(int64_t in, int64_t out, bool align_corners, std::optional<double> scale) {
+  if (align_corners) return out > 1 ? static_cast<double>(in - 1) / static_cast<double>(out - 1) : 0.0;
+  return (scale && *scale > 0.0) ? 1.0 / *scale : static_cast<double>(in) / static_cast<double>(out);
+}
 
 // Table builders, one per mode (defined in interpolate_<mode>.cpp).
 // scale: torch's optional per-axis scale_factor argument. When given (and
