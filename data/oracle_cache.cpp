@@ -247,21 +247,4 @@ void OracleCache::check_compatible(const nn::OracleInfo& oracle, int imgsz) cons
   if (!diff.empty()) throw CacheError("oracle cache " + impl_->dir + " was made with" + diff);
 }
 
-Tensor hflip_oracle_target(const Tensor& t) {
-  if (!t.defined() || (t.dim() != 3 && t.dim() != 4))
-    shape_error("hflip_oracle_target", "expected [C, h, w] or [B, C, h, w]; got " +
-                                           (t.defined() ? shape_str(t.shape()) : std::string("undefined")));
-  const Tensor src = t.is_contiguous() ? t : t.contiguous_copy();
-  Tensor out = Tensor::empty(src.shape(), src.dtype());
-  const int64_t w = src.size(-1), rows = src.numel() / std::max<int64_t>(w, 1);
-  dispatch_float("hflip_oracle_target", src.dtype(), [&](auto tag) {
-    using T = decltype(tag);
-    const T* s = src.data<T>();
-    T* d = out.data<T>();
-    for (int64_t r = 0; r < rows; ++r)
-      for (int64_t x = 0; x < w; ++x) d[r * w + x] = s[r * w + (w - 1 - x)];
-  });
-  return out;
-}
-
 }  // namespace auxft::data

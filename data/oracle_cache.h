@@ -136,8 +136,5 @@ class OracleCache {
   std::shared_ptr<const Impl> impl_;
 };
 
-// Mirrors a [C, h, w] (or [B, C, h, w]) target along its last axis: the
-// oracle target of a horizontally flipped image.
-Tensor hflip_oracle_target(const Tensor& t);
 
 }  // namespace auxft::data

@@ -76,11 +76,13 @@ void hflip_boxes(std::vector<Box>& boxes) {
   for (Box& b : boxes) b.cx = 1.0f - b.cx;
 }
 
-Tensor hflip_target(const Tensor& chw) {
-  if (chw.dim() != 3) shape_error("hflip_target", "expected [C, h, w], got " + shape_str(chw.shape()));
-  const Tensor src = chw.is_contiguous() ? chw : chw.contiguous_copy();
+Tensor hflip_target(const Tensor& t) {
+  if (!t.defined() || (t.dim() != 3 && t.dim() != 4))
+    shape_error("hflip_target", "expected [C, h, w] or [B, C, h, w]; got " +
+                                    (t.defined() ? shape_str(t.shape()) : std::string("undefined")));
+  const Tensor src = t.is_contiguous() ? t : t.contiguous_copy();
   Tensor out = Tensor::empty(src.shape(), src.dtype());
-  const int64_t rows = src.size(0) * src.size(1), w = src.size(2);
+  const int64_t w = src.size(-1), rows = src.numel() / std::max<int64_t>(w, 1);
   dispatch_float("hflip_target", src.dtype(), [&](auto tag) {
     using T = decltype(tag);
     const T* s = src.data<T>();

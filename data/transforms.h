@@ -52,11 +52,12 @@ struct AugmentOptions {
 // OpenCV's uint8 HSV (H' = (x*g_h) mod 180, S', V' = clip(x*g, 0, 255)).
 void hsv_jitter(cv::Mat& bgr, double hgain, double sgain, double vgain, Generator& g);
 
-// Mirrors the image, the boxes (cx -> 1 - cx on the canvas) and, when
-// defined, an oracle target [C, h, w] (its last axis), in place.
+// Mirrors the image and the boxes (cx -> 1 - cx on the canvas) in place;
+// hflip_target returns a flipped contiguous copy of an oracle target
+// [C, h, w] or [B, C, h, w] (its last axis): the target of the flipped image.
 void hflip_image(cv::Mat& bgr);
 void hflip_boxes(std::vector<Box>& boxes);
-Tensor hflip_target(const Tensor& chw);  // a flipped contiguous copy
+Tensor hflip_target(const Tensor& t);
 
 // BGR uint8 HxWx3 -> RGB float CHW in [0, 1], written to dst (3*H*W floats):
 // image_to_tensor (data/image.h) without the allocation.

@@ -135,7 +135,6 @@ TEST(OracleCache, ReadBackEqualsComputedFeaturesInFloat16) {
     }
     // Flip: the mirrored map, equal to the loader's own target flip.
     const Tensor flipped = cache.get(im.path, true);
-    EXPECT_EQ(flipped.to_vector(), hflip_oracle_target(got).to_vector());
     EXPECT_EQ(flipped.to_vector(), hflip_target(got).to_vector());
     EXPECT_EQ(got.at({5, 2, 0}), flipped.at({5, 2, 3}));
     EXPECT_EQ(half_to_float(cache.raw(im.path)[16 * 7 + 5]), got.at({7, 1, 1}));
@@ -349,14 +348,14 @@ TEST(OracleCache, KilledProcessResumesToAByteIdenticalCache) {
   expect_identical_dirs(full, cut);
 }
 
-TEST(ShapeErrors, hflip_oracle_target) {
-  EXPECT_EQ(hflip_oracle_target(Tensor::from_vector({1, 2, 3, 4, 5, 6}, {1, 1, 2, 3})).to_vector(),
+TEST(ShapeErrors, hflip_target) {
+  EXPECT_EQ(hflip_target(Tensor::from_vector({1, 2, 3, 4, 5, 6}, {1, 1, 2, 3})).to_vector(),
             (std::vector<double>{3, 2, 1, 6, 5, 4}));
   try {
-    hflip_oracle_target(Tensor::zeros({4, 5}));
+    hflip_target(Tensor::zeros({4, 5}));
     FAIL() << "no throw";
   } catch (const std::invalid_argument& e) {
-    EXPECT_NE(std::string(e.what()).find("hflip_oracle_target"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("hflip_target"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("[4, 5]"), std::string::npos) << e.what();
   }
 }
