@@ -40,6 +40,14 @@ struct GradcheckOptions {
   int fast_mode_probes = 4;
 };
 
+// The defaults, with full Jacobians allowed up to max_full_elements
+// (outputs * inputs) before fast mode: small conv/pool/matmul cases are cheap.
+inline GradcheckOptions full_jacobian_options(int64_t max_full_elements) {
+  GradcheckOptions o;
+  o.max_full_elements = max_full_elements;
+  return o;
+}
+
 struct GradcheckResult {
   bool ok = true;
   double max_abs_error = 0.0;

@@ -22,11 +22,7 @@ AUXFT_GRADCHECK_COVERS("conv2d");
 
 // Full Jacobians for these small cases cost a few ms each; allow them
 // (outputs * inputs) well above the harness default.
-GradcheckOptions full_opts() {
-  GradcheckOptions o;
-  o.max_full_elements = 60000;
-  return o;
-}
+GradcheckOptions full_opts() { return testing::full_jacobian_options(60000); }
 GradcheckOptions fast_opts() {
   GradcheckOptions o;
   o.max_full_elements = 0;  // always fast mode (v^T J u)

@@ -18,11 +18,7 @@ using testing::rand_leaf;
 
 AUXFT_GRADCHECK_COVERS("upsample_nearest2d");
 
-GradcheckOptions full_opts() {
-  GradcheckOptions o;
-  o.max_full_elements = 40000;
-  return o;
-}
+GradcheckOptions full_opts() { return testing::full_jacobian_options(40000); }
 
 using ErrLog = testing::WorstErrors;
 

@@ -60,6 +60,16 @@ const Fixture& fixture() {
   return f;
 }
 
+// The fixture's POD-layout set with `support` images per instance.
+data::EvalSet open_pod(int support) {
+  data::EvalSetOptions so;
+  so.kind = data::EvalSetKind::kPOD;
+  so.root = fixture().pod;
+  so.support = support;
+  so.scan.quiet = true;
+  return data::EvalSet::open(so);
+}
+
 TEST(Episodic, LoadsTheTrainerCheckpoint) {
   const AuxftModel m = load_auxft_model(fixture().model);
   EXPECT_EQ(m.yolo->nc(), 31);
@@ -73,12 +83,7 @@ TEST(Episodic, LoadsTheTrainerCheckpoint) {
 
 TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
   AuxftModel m = load_auxft_model(fixture().model);
-  data::EvalSetOptions so;
-  so.kind = data::EvalSetKind::kPOD;
-  so.root = fixture().pod;
-  so.support = 5;
-  so.scan.quiet = true;
-  const data::EvalSet set = data::EvalSet::open(so);
+  const data::EvalSet set = open_pod(5);
   FeatureExtractor fx(m, {});
   EXPECT_EQ(fx.dim(), 384);
   FeatureCache cache(fx, 64, query_nms_options());
@@ -102,12 +107,7 @@ TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
 
 TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
   AuxftModel m = load_auxft_model(fixture().model);
-  data::EvalSetOptions so;
-  so.kind = data::EvalSetKind::kPOD;
-  so.root = fixture().pod;
-  so.support = 1;
-  so.scan.quiet = true;
-  const data::EvalSet set = data::EvalSet::open(so);
+  const data::EvalSet set = open_pod(1);
   for (const auto& [kind, dim] : {std::pair{FeatureKind::last, 256}, std::pair{FeatureKind::concat, 448}}) {
     FeatureOptions fo;
     fo.kind = kind;
