@@ -214,19 +214,10 @@ void run_threads(int threads) {
                              [](const ConvCase& c) { return std::strstr(c.name, g_only) != nullptr; }))
     std::printf("| (no conv layer name contains \"%s\") | | | | | | | |\n", g_only);
   for (int64_t N : {1, 4}) {
-    if (g_only) {
-      for (const ConvCase& c : kCases) {
-        if (!std::strstr(c.name, g_only)) continue;
-        const ConvTiming t = time_conv(ref, c, N);
-        std::printf("| %s | %lld | %.2f | %.1f | %s | %.2f | %.1f | %s |\n", c.name, static_cast<long long>(N),
-                    1e3 * t.fwd.s / N, t.fwd_flops / t.fwd.s / 1e9, pct(t.fwd.ratio, b1), 1e3 * t.bwd.s / N,
-                    t.bwd_flops / t.bwd.s / 1e9, pct(t.bwd.ratio, b2));
-      }
-      continue;
-    }
     double ff = 0, ft = 0, bf = 0, bt = 0, ffb = 0, ftb = 0;  // totals (and without the stem)
     std::vector<double> refs;
     for (const ConvCase& c : kCases) {
+      if (g_only && !std::strstr(c.name, g_only)) continue;
       const ConvTiming t = time_conv(ref, c, N);
       const double fg = t.fwd_flops / t.fwd.s / 1e9, bg = t.bwd_flops / t.bwd.s / 1e9;
       std::printf("| %s | %lld | %.2f | %.1f | %s | %.2f | %.1f | %s |\n", c.name, static_cast<long long>(N),
@@ -242,6 +233,7 @@ void run_threads(int threads) {
       refs.push_back(t.fwd.ref);
       refs.push_back(t.bwd.ref);
     }
+    if (g_only) continue;  // the aggregates are over the whole layer list
     // Aggregates against the median of all the paired sgemm references.
     const double r = median(refs);
     std::printf("| **aggregate, all layers** | %lld | %.2f | **%.1f** | **%s** | %.2f | **%.1f** | **%s** |\n",
