@@ -40,6 +40,7 @@ find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
 
+add_subdirectory(util)
 add_subdirectory(core)
 # One static library per folder, each depending only on the ones before it.
 foreach(lib nn data train export personalize)

@@ -1,7 +1,9 @@
 // `auxft cache-oracle`: computes the oracle features of every image of a
 // YOLO dataset once, into the feature cache the Translator training reads
 // (data/oracle_cache.h, docs/oracle_cache.md). Resumable: run it again after
-// an interruption and it continues with the first unfinished shard.
+// an interruption and it continues with the first unfinished shard; entries
+// whose checksum fails are recomputed. Exits non-zero on a transient failure
+// (out of memory: nothing recorded, run it again) and when every image failed.
 #include <cstdio>
 #include <memory>
 #include <sstream>
@@ -40,14 +42,15 @@ void run_cache_oracle(const CacheOracleArgs& a) {
   if (splits.empty()) throw std::invalid_argument("--splits: no split named");
   std::unique_ptr<nn::Oracle> oracle = nn::make_oracle(a.oracle, a.weights);
   const nn::OracleInfo& info = oracle->info();
-
-  std::string root;
-  const std::vector<data::CacheImage> images = data::plan_cache_images(a.data, splits, &root);
   data::CacheConfig cfg;
   cfg.oracle = info;
   cfg.imgsz = a.imgsz;
   cfg.resize = a.resize;
   cfg.shard_size = a.shard_size;
+  data::check_cache_config(cfg);  // --imgsz, --shard-size, --resize, before scanning the dataset
+
+  std::string root;
+  const std::vector<data::CacheImage> images = data::plan_cache_images(a.data, splits, &root);
   data::CacheWriteOptions opt;
   opt.batch = a.batch;
   opt.overwrite = a.overwrite;
@@ -70,16 +73,17 @@ void setup_cache_oracle(CLI::App& root) {
       ->capture_default_str();
   cmd->add_option("--weights", args->weights,
                   "DINOv2 safetensors (torch-hub or Hugging Face names; see scripts/convert_dinov2.py)");
-  cmd->add_option("--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14)")->capture_default_str();
+  cmd->add_option("--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14, at most 2048)")
+      ->capture_default_str();
   cmd->add_option("--out", args->out, "Cache folder (created, or resumed when it exists)")->required();
   cmd->add_option("--splits", args->splits, "Comma-separated splits of the yaml")->capture_default_str();
-  cmd->add_option("--batch", args->batch, "Images per oracle forward")->capture_default_str();
+  cmd->add_option("--batch", args->batch, "Images per oracle forward")->capture_default_str()->check(CLI::PositiveNumber);
   cmd->add_option("--shard-size", args->shard_size, "Images per shard file")->capture_default_str();
   cmd->add_option("--resize", args->resize,
                   "linear: as the training loader with augmentation; eval: INTER_AREA when shrinking")
       ->capture_default_str();
   cmd->add_flag("--overwrite", args->overwrite, "Replace a cache made with another configuration");
-  cmd->add_option("--threads", args->threads, "CPU threads (default: all)");
+  cmd->add_option("--threads", args->threads, "CPU threads (default: all)")->check(ThreadCount);
   cmd->callback([args] { run_cache_oracle(*args); });
 }
 

@@ -1,6 +1,6 @@
 // `auxft data ...`: dataset tools (docs/data.md).
 //   auxft data synth --out DIR [--seed S] [--scale small|full]
-//   auxft data openimages --src OI_ROOT --out DIR [--splits train,validation,test]
+//   auxft data openimages --src OI_ROOT --out DIR [--splits train,validation,test] [--replace]
 //   auxft data check --data data.yaml [--split train] [--lenient] [--verify-images]
 #include <chrono>
 #include <cstdio>
@@ -32,7 +32,7 @@ void add_synth(CLI::App& data) {
       ->check(CLI::IsMember({"small", "full"}))
       ->capture_default_str();
   cmd->add_option("--remap", opt->remap, "class remap table (default: data/tables/openimages_auxft31.csv)");
-  cmd->add_option("--threads", opt->threads, "worker threads (0 = all cores)")->capture_default_str();
+  cmd->add_option("--threads", opt->threads, "worker threads (0 = all cores)")->capture_default_str()->check(ThreadCount);
   cmd->add_flag("--quiet", opt->quiet, "no progress output");
   cmd->callback([opt] {
     const auto t0 = std::chrono::steady_clock::now();
@@ -70,6 +70,9 @@ void add_openimages(CLI::App& data) {
       ->check(CLI::IsMember({"auto", "hardlink", "symlink", "copy"}))
       ->capture_default_str();
   cmd->add_flag("--lenient", opt->lenient, "skip and count malformed CSV rows instead of stopping");
+  cmd->add_flag("--replace", opt->replace,
+                "--out holds an earlier import of other inputs: delete the files it wrote (only those its "
+                "manifest lists) and import afresh");
   cmd->add_flag("--quiet", opt->quiet, "no progress output");
   cmd->callback([opt, splits, place] {
     if (!splits->empty()) {

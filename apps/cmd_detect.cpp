@@ -11,7 +11,9 @@
 // the boxes drawn, <out>/labels/<stem>.txt with "class cx cy w h conf"
 // (normalised) rows, and with --save-raw the head output [1, 4 + nc, N]
 // float32 (xywh in input pixels, class probabilities: the ONNX export's
-// layout). An unreadable image is reported and skipped; the rest go on.
+// layout). An unreadable image, or one too thin to letterbox (4000x1), is
+// reported by name and skipped; the rest go on. The exit code is non-zero only
+// when no image at all could be processed.
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -61,7 +63,10 @@ void run_detect(const DetectArgs& a) {
                 static_cast<long long>(s.last_w));
   std::printf("Results saved to %s\n%d labels saved to %s\n", opt.out.string().c_str(), s.done,
               (opt.out / "labels").string().c_str());
-  if (!s.skipped.empty()) std::fprintf(stderr, "%zu unreadable image(s) skipped\n", s.skipped.size());
+  if (!s.skipped.empty()) {
+    std::fprintf(stderr, "%zu image(s) skipped:\n", s.skipped.size());
+    for (const std::string& why : s.skipped) std::fprintf(stderr, "  %s\n", why.c_str());
+  }
   if (s.done == 0) throw std::runtime_error("no image could be read");
 }
 
@@ -86,7 +91,7 @@ void setup_detect(CLI::App& root) {
                   "Save the raw head output [1, 4+nc, N] float32 to FILE.npy (FILE_<stem>.npy per image for a folder)");
   cmd->add_flag("--rect", args->rect, "Letterbox to the minimal stride-32 rectangle instead of the imgsz square");
   cmd->add_flag("--agnostic-nms", args->agnostic, "Class-agnostic NMS");
-  cmd->add_option("--threads", args->threads, "CPU threads (default: all)");
+  cmd->add_option("--threads", args->threads, "CPU threads (default: all)")->check(ThreadCount);
   cmd->callback([args] { run_detect(*args); });
 }
 

@@ -24,6 +24,7 @@
 #include "personalize/auxft_model.h"
 #include "personalize/episodic.h"
 #include "personalize/report.h"
+#include "util/parse.h"
 
 namespace auxft::apps {
 namespace {
@@ -50,6 +51,8 @@ std::vector<std::string> split_list(const std::string& s) {
 
 void run_fewshot(const FewshotArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
+  std::vector<int> shot_list;  // checked before the (slow) model load
+  for (const auto& s : split_list(a.shots)) shot_list.push_back(util::parse_int(s, "--shots"));
   pz::AuxftModel model = pz::load_auxft_model(a.model);
   const int imgsz = a.imgsz > 0 ? a.imgsz : static_cast<int>(model.imgsz);
   if (imgsz % 32 != 0) throw std::invalid_argument("--imgsz " + std::to_string(imgsz) + " must be a multiple of 32");
@@ -69,8 +72,6 @@ void run_fewshot(const FewshotArgs& a) {
 
   const auto feature_list = split_list(a.features);
   const auto learner_list = split_list(a.learner);
-  std::vector<int> shot_list;
-  for (const auto& s : split_list(a.shots)) shot_list.push_back(std::stoi(s));
 
   std::unique_ptr<nn::Oracle> oracle;
   std::vector<pz::ReportRow> rows;
@@ -163,7 +164,7 @@ void setup_eval(CLI::App& root) {
   cmd->add_option("--imgsz", a->imgsz, "network input (default: the checkpoint's imgsz)");
   cmd->add_option("--val-mode", a->val_mode, "POD query folder 0..5 (3 = val_crop)")->capture_default_str();
   cmd->add_option("--csv", a->csv, "also write the table as CSV");
-  cmd->add_option("--threads", a->threads, "CPU threads (default: all)");
+  cmd->add_option("--threads", a->threads, "CPU threads (default: all)")->check(ThreadCount);
   cmd->add_flag("--quiet", a->quiet, "no progress lines");
   cmd->callback([a] { run_fewshot(*a); });
 }

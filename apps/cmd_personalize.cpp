@@ -10,7 +10,8 @@
 // class ids are fine (instance) ids: each box is enrolled as the fine name
 // (--fine-names) or "instance<id>". The coarse class is --coarse, else the
 // detector's prediction for the box. The store is rewritten atomically after
-// each enrolment run and validated when read. detect writes <out>/<image>
+// each enrolment run, under a lock on "<store>.lock" held from the read to
+// the write (concurrent runs lose nothing), and validated when read. detect writes <out>/<image>
 // with the boxes labelled by personal name (or coarse class name) and prints
 // one line per detection.
 #include <cstdio>
@@ -42,47 +43,54 @@ struct PersonalizeArgs {
   bool use_coarse = false, exist_ok = false;
 };
 
-pz::PrototypeStore open_store(const std::string& path) {
-  return fs::exists(path) ? pz::PrototypeStore::load(path) : pz::PrototypeStore{};
-}
-
 pz::PixelBox parse_box(const std::string& s) {
   std::vector<float> v;
   std::stringstream ss(s);
-  for (std::string item; std::getline(ss, item, ',');) v.push_back(std::stof(item));
+  for (std::string item; std::getline(ss, item, ',');) v.push_back(util::parse_float(item, "--box '" + s + "'"));
   if (v.size() != 4) throw std::invalid_argument("--box '" + s + "': expected x0,y0,x1,y1");
   return {v[0], v[1], v[2], v[3]};
+}
+
+struct NamedBox {
+  pz::PixelBox box;
+  std::string name;
+};
+
+// The boxes to enroll: each --labels box under its fine name, or --box/--name.
+std::vector<NamedBox> boxes_to_enroll(const PersonalizeArgs& a, const cv::Mat& img) {
+  if (a.labels.empty()) {
+    if (a.box.empty() || a.name.empty()) throw std::invalid_argument("enroll: give --box and --name, or --labels");
+    return {{parse_box(a.box), a.name}};
+  }
+  const std::vector<std::string> fine_names = a.fine_names.empty() ? std::vector<std::string>{}
+                                                                   : data::read_names_yaml(a.fine_names);
+  std::vector<NamedBox> out;
+  data::LabelStats stats;
+  const float W = static_cast<float>(img.cols), H = static_cast<float>(img.rows);
+  for (const data::Box& b : data::read_label_file(a.labels, data::LabelOptions{}, stats))
+    out.push_back({{(b.cx - b.w / 2) * W, (b.cy - b.h / 2) * H, (b.cx + b.w / 2) * W, (b.cy + b.h / 2) * H},
+                   b.cls < static_cast<int>(fine_names.size()) ? fine_names[b.cls] : "instance" + std::to_string(b.cls)});
+  return out;
 }
 
 void run_enroll(const PersonalizeArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   pz::AuxftModel model = pz::load_auxft_model(a.model);
-  pz::PrototypeStore store = open_store(a.store);
-  pz::FeatureOptions fo;
-  fo.kind = pz::parse_feature_kind(store.instances.empty() ? a.features : store.features);
-  pz::Personalizer p(model, fo, store, a.imgsz);
   const cv::Mat img = data::read_image(a.image);
+  const std::vector<NamedBox> boxes = boxes_to_enroll(a, img);
   const std::optional<int> coarse = a.coarse >= 0 ? std::optional<int>(a.coarse) : std::nullopt;
   auto report = [&](const pz::StoreInstance& s) {
     std::printf("enrolled '%s' (fine %d, coarse %d %s), %lld vector(s)\n", s.name.c_str(), s.fine, s.coarse,
                 s.coarse_name.c_str(), static_cast<long long>(s.count));
   };
-  if (!a.labels.empty()) {
-    const std::vector<std::string> fine_names = a.fine_names.empty() ? std::vector<std::string>{}
-                                                                     : data::read_names_yaml(a.fine_names);
-    data::LabelStats stats;
-    for (const data::Box& b : data::read_label_file(a.labels, data::LabelOptions{}, stats)) {
-      const std::string name = b.cls < static_cast<int>(fine_names.size()) ? fine_names[b.cls]
-                                                                            : "instance" + std::to_string(b.cls);
-      const float W = static_cast<float>(img.cols), H = static_cast<float>(img.rows);
-      report(p.enroll(img, {(b.cx - b.w / 2) * W, (b.cy - b.h / 2) * H, (b.cx + b.w / 2) * W, (b.cy + b.h / 2) * H},
-                      name, coarse));
-    }
-  } else {
-    if (a.box.empty() || a.name.empty()) throw std::invalid_argument("enroll: give --box and --name, or --labels");
-    report(p.enroll(img, parse_box(a.box), a.name, coarse));
-  }
-  store.save(a.store);
+  // Load, enroll and save under the store's lock, so that concurrent enroll
+  // runs on one store each keep their vectors.
+  const pz::PrototypeStore store = pz::update_store(a.store, [&](pz::PrototypeStore& s) {
+    pz::FeatureOptions fo;
+    fo.kind = pz::parse_feature_kind(s.instances.empty() ? a.features : s.features);
+    pz::Personalizer p(model, fo, s, a.imgsz);
+    for (const NamedBox& b : boxes) report(p.enroll(img, b.box, b.name, coarse));
+  });
   std::printf("%s: %zu instance(s), %s features, dim %lld\n", a.store.c_str(), store.instances.size(),
               store.features.c_str(), static_cast<long long>(store.dim));
 }
@@ -133,7 +141,7 @@ void common(CLI::App* cmd, PersonalizeArgs& a) {
   cmd->add_option("--model", a.model, "AuXFT checkpoint (.safetensors)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--store", a.store, "prototype store (JSON)")->required();
   cmd->add_option("--imgsz", a.imgsz, "network input (default: the checkpoint's imgsz)");
-  cmd->add_option("--threads", a.threads, "CPU threads (default: all)");
+  cmd->add_option("--threads", a.threads, "CPU threads (default: all)")->check(ThreadCount);
 }
 
 void setup_personalize(CLI::App& root) {

@@ -9,7 +9,17 @@
 #include <string>
 #include <vector>
 
+#include "util/parse.h"
+#include "util/threads.h"
+
 namespace auxft::apps {
+
+// The check of every --threads / --workers option: an integer between 0 and
+// util::kMaxThreads. Out of range is a CLI11 ValidationError (exit code 105):
+//   "--threads: 100000 is out of range: must be between 0 and 256"
+inline const CLI::Validator ThreadCount(
+    [](std::string& text) { return util::thread_count_error(std::string_view(text)); },
+    "0.." + std::to_string(util::kMaxThreads), "THREADS");
 
 // setup adds a subcommand (with its options and callback) to the root app.
 using CommandSetup = std::function<void(CLI::App& root)>;

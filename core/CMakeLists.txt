@@ -6,7 +6,7 @@ file(GLOB AUXFT_CORE_SOURCES CONFIGURE_DEPENDS
   ${CMAKE_CURRENT_SOURCE_DIR}/ops/*.cpp)
 add_library(auxft_core STATIC ${AUXFT_CORE_SOURCES})
 target_include_directories(auxft_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(auxft_core PUBLIC Eigen3::Eigen OpenMP::OpenMP_CXX Threads::Threads)
+target_link_libraries(auxft_core PUBLIC auxft_util Eigen3::Eigen OpenMP::OpenMP_CXX Threads::Threads)
 # gemm_row_pointers' `acc += a * b` on vector types must contract to FMAs, which
 # -std=c++20 (ISO mode) turns off by default.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/kernels/gemm_row_pointers.cpp

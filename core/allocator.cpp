@@ -8,8 +8,43 @@
 #include <unordered_map>
 #include <vector>
 
+// Under AddressSanitizer the cache would hide every out-of-bounds read of a
+// tensor that stays inside its rounded block, and every use of a block after
+// it went back to the cache (ASan sees one live malloc'ed block). So the
+// sanitizer build poisons a block while it sits in the cache, and the padding
+// past the requested size while it is handed out.
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define AUXFT_ASAN 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__)
+#define AUXFT_ASAN 1
+#endif
+#ifdef AUXFT_ASAN
+#include <sanitizer/asan_interface.h>
+#endif
+
 namespace auxft {
 namespace {
+
+// Marks [p, p + size) unusable except its first `usable` bytes (no-ops outside ASan).
+void poison_block(void* p, size_t usable, size_t size) {
+#ifdef AUXFT_ASAN
+  ASAN_UNPOISON_MEMORY_REGION(p, usable);
+  ASAN_POISON_MEMORY_REGION(static_cast<char*>(p) + usable, size - usable);
+#else
+  (void)p, (void)usable, (void)size;
+#endif
+}
+// Before a block goes back to the system allocator.
+void unpoison_block(void* p, size_t size) {
+#ifdef AUXFT_ASAN
+  ASAN_UNPOISON_MEMORY_REGION(p, size);
+#else
+  (void)p, (void)size;
+#endif
+}
 
 struct Cache {
   std::mutex mu;
@@ -17,7 +52,10 @@ struct Cache {
   AllocatorStats stats;
   ~Cache() {
     for (auto& [size, list] : free_lists)
-      for (void* p : list) std::free(p);
+      for (void* p : list) {
+        unpoison_block(p, size);
+        std::free(p);
+      }
   }
 };
 
@@ -65,6 +103,7 @@ void* storage_alloc_unpoisoned(size_t bytes) {
       c.stats.cache_hits++;
       if (c.stats.bytes_in_use > c.stats.peak_bytes_in_use)
         c.stats.peak_bytes_in_use = c.stats.bytes_in_use;
+      poison_block(p, bytes, size);
       return p;
     }
   }
@@ -75,6 +114,7 @@ void* storage_alloc_unpoisoned(size_t bytes) {
   c.stats.bytes_in_use += size;
   if (c.stats.bytes_in_use > c.stats.peak_bytes_in_use)
     c.stats.peak_bytes_in_use = c.stats.bytes_in_use;
+  poison_block(p, bytes, size);
   return p;
 }
 
@@ -82,6 +122,7 @@ void storage_free(void* ptr, size_t bytes) {
   if (!ptr) return;
   size_t size = allocator_round_size(bytes == 0 ? 1 : bytes);
   Cache& c = cache();
+  poison_block(ptr, 0, size);  // a cached block is nobody's until handed out again
   std::lock_guard<std::mutex> lock(c.mu);
   c.free_lists[size].push_back(ptr);
   c.stats.bytes_in_use -= size;
@@ -98,7 +139,10 @@ void release_cached() {
   Cache& c = cache();
   std::lock_guard<std::mutex> lock(c.mu);
   for (auto& [size, list] : c.free_lists)
-    for (void* p : list) std::free(p);
+    for (void* p : list) {
+      unpoison_block(p, size);
+      std::free(p);
+    }
   c.free_lists.clear();
   c.stats.bytes_cached = 0;
 }

@@ -6,6 +6,8 @@
 #include <regex>
 #include <stdexcept>
 
+#include "util/parse.h"
+
 namespace auxft {
 namespace {
 
@@ -90,8 +92,27 @@ Tensor load_npy(const std::string& path) {
   Shape shape;
   std::string dims = m[1];
   std::regex num("\\d+");
-  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num); it != std::sregex_iterator(); ++it)
-    shape.push_back(std::stoll(it->str()));
+  // The shape must fit in the bytes left in the file before anything is
+  // allocated from it: "(99999999999999999999,)" or "(10**9, 10**9)" in a
+  // damaged header is an error naming the file, not "stoll" or bad_alloc.
+  const std::streamoff data_start = f.tellg();
+  f.seekg(0, std::ios::end);
+  const auto available = static_cast<uint64_t>(f.tellg() - data_start);
+  f.seekg(data_start);
+  uint64_t need = dtype_size(dt);
+  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num); it != std::sregex_iterator(); ++it) {
+    int64_t d = 0;
+    try {
+      d = util::parse_int64(it->str(), "shape dimension");
+    } catch (const std::exception& e) {
+      npy_error(path, e.what());
+    }
+    need = d == 0 ? 0 : (need > available / static_cast<uint64_t>(d) ? available + 1 : need * static_cast<uint64_t>(d));
+    shape.push_back(d);
+  }
+  if (need > available)
+    npy_error(path, "truncated data: shape " + shape_str(shape) + " needs more than the " + std::to_string(available) +
+                        " bytes after the header");
   Tensor t = Tensor::empty(shape, dt);
   const auto bytes = static_cast<std::streamsize>(t.numel() * dtype_size(dt));
   if (!f.read(static_cast<char*>(t.raw_data()), bytes))

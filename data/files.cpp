@@ -9,6 +9,8 @@
 #include <sstream>
 #include <system_error>
 
+#include "util/atomic_file.h"
+
 namespace auxft::data {
 
 std::string where(const std::string& file, int64_t line) {
@@ -67,11 +69,10 @@ bool write_file_atomic(const fs::path& path, std::string_view content) {
       data_error(tmp.string(), 0, "write failed (disk full?)");
     }
   }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    data_error(path.string(), 0, "cannot rename temp file into place: " + ec.message());
+  try {
+    util::commit_file(tmp, path);
+  } catch (const std::exception& e) {
+    data_error(path.string(), 0, e.what());
   }
   return true;
 }
@@ -113,11 +114,10 @@ Placed place_file(const fs::path& src, const fs::path& dst, PlaceMode mode) {
     fs::remove(tmp, ignore);
     data_error(dst.string(), 0, "cannot place " + src.string() + ": " + ec.message());
   }
-  fs::rename(tmp, dst, ec);
-  if (ec) {
-    std::error_code ignore;
-    fs::remove(tmp, ignore);
-    data_error(dst.string(), 0, "cannot rename temp file into place: " + ec.message());
+  try {
+    util::commit_file(tmp, dst);
+  } catch (const std::exception& e) {
+    data_error(dst.string(), 0, e.what());
   }
   return how;
 }

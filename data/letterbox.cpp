@@ -34,6 +34,13 @@ Letterboxed letterbox(const cv::Mat& img, int new_h, int new_w, const LetterboxO
     out.ratio_w = double(new_w) / w;
     out.ratio_h = double(new_h) / h;
   }
+  // A very thin image (4000x1 into 640: 0.16 rows) would resize to an empty
+  // Mat, which cv::resize rejects with an assertion; say what happened instead.
+  if (uw < 1 || uh < 1)
+    throw std::invalid_argument("letterbox: a " + std::to_string(w) + "x" + std::to_string(h) +
+                                " (w x h) image scales to " + std::to_string(uw) + "x" + std::to_string(uh) +
+                                " for a " + std::to_string(new_w) + "x" + std::to_string(new_h) +
+                                " input: a side rounds to 0 pixels");
   if (opt.center) {
     dw /= 2;
     dh /= 2;

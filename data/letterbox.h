@@ -27,7 +27,8 @@ struct Letterboxed {
 // scaleup); resized size (round(w r), round(h r)) with Python round (ties to
 // even), INTER_LINEAR only if the size changes; padding dw, dh (mod stride
 // with auto_rect), halved when centred; top = round(dh - 0.1),
-// bottom = round(dh + 0.1), likewise left/right.
+// bottom = round(dh + 0.1), likewise left/right. Throws std::invalid_argument
+// for an empty image or target, or when a resized side rounds to 0 pixels.
 Letterboxed letterbox(const cv::Mat& img, int new_h, int new_w, const LetterboxOptions& opt = {});
 
 }  // namespace auxft::data

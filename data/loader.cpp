@@ -3,18 +3,21 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
+#include <system_error>
 
 #include "data/image.h"
 #include "data/image_check.h"
 #include "data/seeding.h"
+#include "util/threads.h"
 
 namespace auxft::data {
 
 DataLoader::DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions opt, OracleFn oracle)
     : ds_(std::move(dataset)), opt_(std::move(opt)), oracle_(std::move(oracle)) {
   if (!ds_) throw std::invalid_argument("DataLoader: no dataset");
-  if (opt_.batch_size < 1 || opt_.imgsz < 1 || opt_.workers < 0)
-    throw std::invalid_argument("DataLoader: batch_size and imgsz must be >= 1, workers >= 0");
+  if (opt_.batch_size < 1 || opt_.imgsz < 1)
+    throw std::invalid_argument("DataLoader: batch_size and imgsz must be >= 1");
+  util::checked_thread_count(opt_.workers, "DataLoader: workers");
   if (opt_.indices.empty()) {
     base_.resize(ds_->size());
     for (size_t i = 0; i < base_.size(); ++i) base_[i] = static_cast<int64_t>(i);
@@ -25,17 +28,33 @@ DataLoader::DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions
                                     std::to_string(ds_->size()));
     base_ = opt_.indices;
   }
-  for (int t = 0; t < opt_.workers; ++t) workers_.emplace_back([this] { worker_loop(); });
+  start_workers();
 }
 
-DataLoader::~DataLoader() {
+void DataLoader::start_workers() {
+  try {
+    for (int t = 0; t < opt_.workers; ++t) workers_.emplace_back([this] { worker_loop(); });
+  } catch (const std::system_error& e) {
+    // The system refused a thread (ulimit, memory): stop the ones started, or
+    // their destructors would std::terminate, and say how far it got.
+    const size_t started = workers_.size();
+    stop_workers();
+    throw std::runtime_error("DataLoader: cannot start worker " + std::to_string(started + 1) + " of " +
+                             std::to_string(opt_.workers) + ": " + e.what());
+  }
+}
+
+void DataLoader::stop_workers() {
   {
     std::lock_guard<std::mutex> lock(mu_);
     stop_ = true;
   }
   cv_.notify_all();
   for (auto& t : workers_) t.join();
+  workers_.clear();
 }
+
+DataLoader::~DataLoader() { stop_workers(); }
 
 int64_t DataLoader::batches_per_epoch() const {
   const int64_t n = images(), b = opt_.batch_size;

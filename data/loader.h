@@ -41,7 +41,7 @@ struct LoaderOptions {
   bool shuffle = false;
   bool drop_last = false;
   uint64_t seed = 0;
-  int workers = 2;   // 0: batches are built in next() on the calling thread
+  int workers = 2;   // 0: batches are built in next() on the calling thread; at most util::kMaxThreads
   int prefetch = 2;  // batches built ahead of the consumer
   AugmentOptions augment;
   std::vector<int64_t> indices;  // the samples (and base order) to use; empty = all
@@ -72,6 +72,8 @@ using OracleFn = std::function<Tensor(int64_t index, const Sample& sample)>;
 
 class DataLoader {
  public:
+  // Throws std::invalid_argument for bad sizes or workers outside
+  // [0, util::kMaxThreads], std::runtime_error when a thread cannot start.
   DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions opt, OracleFn oracle = {});
   ~DataLoader();
   DataLoader(const DataLoader&) = delete;
@@ -94,6 +96,8 @@ class DataLoader {
 
  private:
   void worker_loop();
+  void start_workers();  // throws (after joining the ones started) if the system refuses a thread
+  void stop_workers();
 
   std::shared_ptr<const YoloDataset> ds_;
   LoaderOptions opt_;

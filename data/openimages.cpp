@@ -1,14 +1,21 @@
 #include "data/openimages.h"
 
+#include <yaml-cpp/yaml.h>
+
 #include <algorithm>
+#include <bit>
+#include <cctype>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <unordered_map>
+#include <unordered_set>
 
 #include "data/csv.h"
 #include "data/image_check.h"
 #include "data/labels.h"
+#include "data/openimages_output.h"
 #include "data/progress.h"
 #include "data/remap.h"
 
@@ -67,21 +74,22 @@ bool parse_double(const std::string& t, double& v) {
   return res.ec == std::errc() && res.ptr == t.data() + t.size() && std::isfinite(v);
 }
 
-// ImageIDs become file names: allow only what OpenImages uses (hex) plus
-// the usual name characters, never a path separator.
-bool valid_image_id(const std::string& id) {
-  if (id.empty() || id.size() > 128) return false;
-  for (unsigned char c : id)
-    if (!(std::isalnum(c) || c == '_' || c == '-')) return false;
-  return true;
-}
+// One label line as values. Two lines are equal exactly when their values
+// are bit-equal: format_label_line prints the shortest round-trip form of
+// each double, a one-to-one map.
+struct BoxKey {
+  int cls;
+  double v[4];  // cx, cy, w, h
+  bool operator==(const BoxKey& o) const { return cls == o.cls && std::memcmp(v, o.v, sizeof v) == 0; }
+};
 
-// Whether text (whole lines) already holds line (which ends in '\n').
-bool has_line(const std::string& text, const std::string& line) {
-  for (size_t pos = text.find(line); pos != std::string::npos; pos = text.find(line, pos + 1))
-    if (pos == 0 || text[pos - 1] == '\n') return true;
-  return false;
-}
+struct BoxKeyHash {
+  size_t operator()(const BoxKey& k) const {
+    uint64_t h = static_cast<uint64_t>(k.cls) * 0x9E3779B97F4A7C15ull;
+    for (double d : k.v) h = (h ^ std::bit_cast<uint64_t>(d)) * 0x100000001B3ull + (h >> 29);
+    return static_cast<size_t>(h);
+  }
+};
 
 struct PendingImage {
   std::string id;
@@ -124,6 +132,9 @@ std::vector<PendingImage> read_split_annotations(const std::string& csv_path,
   RowErrors errors(opt, rep.bad_rows);
   std::vector<PendingImage> images;
   std::unordered_map<std::string, size_t> index;
+  // The lines each image has so far: duplicates are found in O(1), not by
+  // searching the growing label text (quadratic on an image with many boxes).
+  std::vector<std::unordered_set<BoxKey, BoxKeyHash>> seen;
   Progress bar(rep.split + ": reading " + fs::path(csv_path).filename().string(), csv.file_size(), "B",
                opt.quiet ? nullptr : stderr);
   while (csv.next(row)) {
@@ -146,7 +157,7 @@ std::vector<PendingImage> read_split_annotations(const std::string& csv_path,
       continue;
     }
     const std::string& id = row[col[0]];
-    if (!valid_image_id(id)) {
+    if (!is_plain_image_id(id)) {
       errors.report(csv_path, csv.line(), "bad ImageID '" + id + "'");
       continue;
     }
@@ -168,15 +179,18 @@ std::vector<PendingImage> read_split_annotations(const std::string& csv_path,
     y0 = std::clamp(y0, 0.0, 1.0), y1 = std::clamp(y1, 0.0, 1.0);
     // The reference's formula, in double: w = XMax - XMin, cx = XMin + w/2.
     const double w = x1 - x0, h = y1 - y0;
-    const std::string line = format_label_line(it->second, x0 + w / 2, y0 + h / 2, w, h);
+    const BoxKey key{it->second, {x0 + w / 2, y0 + h / 2, w, h}};
     auto [pos, fresh] = index.emplace(id, images.size());
-    if (fresh) images.push_back({id, {}, {}});
-    PendingImage& img = images[pos->second];
-    if (has_line(img.labels, line)) {
+    if (fresh) {
+      images.push_back({id, {}, {}});
+      seen.emplace_back();
+    }
+    if (!seen[pos->second].insert(key).second) {
       ++rep.duplicate_boxes;
       continue;
     }
-    img.labels += line;
+    PendingImage& img = images[pos->second];
+    img.labels += format_label_line(key.cls, key.v[0], key.v[1], key.v[2], key.v[3]);
     img.classes.push_back(it->second);
   }
   bar.update(csv.bytes_read());
@@ -184,21 +198,22 @@ std::vector<PendingImage> read_split_annotations(const std::string& csv_path,
   return images;
 }
 
-void import_split(const fs::path& src, const fs::path& out, const std::string& csv_path,
-                  const std::unordered_map<std::string, int>& mid_to_id, int num_classes,
-                  const OpenImagesOptions& opt, OpenImagesSplitReport& rep) {
-  rep.csv = csv_path;
-  rep.per_class.assign(static_cast<size_t>(num_classes), 0);
-  const std::vector<PendingImage> images = read_split_annotations(csv_path, mid_to_id, opt, rep);
-  const fs::path img_dir = out / rep.out_split / "images", lbl_dir = out / rep.out_split / "labels";
-  fs::create_directories(img_dir);
-  fs::create_directories(lbl_dir);
-  Progress bar(rep.split + ": placing images", static_cast<int64_t>(images.size()), "",
+struct Placement {
+  const PendingImage* image;
+  fs::path from;  // the source image
+};
+
+// The images that can be placed: their source exists and is a whole image.
+// The others are counted and listed in the report.
+std::vector<Placement> plan_placements(const fs::path& src, const std::vector<PendingImage>& images,
+                                       const OpenImagesOptions& opt, OpenImagesSplitReport& rep) {
+  std::vector<Placement> plan;
+  Progress bar(rep.split + ": checking images", static_cast<int64_t>(images.size()), "",
                opt.quiet ? nullptr : stderr);
   for (size_t i = 0; i < images.size(); ++i) {
     bar.update(static_cast<int64_t>(i));
     const PendingImage& img = images[i];
-    const fs::path from = find_image(src, rep.split, img.id);
+    fs::path from = find_image(src, rep.split, img.id);
     if (from.empty()) {
       ++rep.missing_images;
       rep.missing.push_back(img.id);
@@ -212,7 +227,23 @@ void import_split(const fs::path& src, const fs::path& out, const std::string& c
         std::fprintf(stderr, "\nwarning: %s: %s (image skipped)\n", from.c_str(), why.c_str());
       continue;
     }
-    switch (place_file(from, img_dir / (img.id + ".jpg"), opt.place)) {
+    plan.push_back({&img, std::move(from)});
+  }
+  bar.update(static_cast<int64_t>(images.size()));
+  bar.finish();
+  return plan;
+}
+
+void place_images(const std::vector<Placement>& plan, const fs::path& split_dir, const OpenImagesOptions& opt,
+                  OpenImagesSplitReport& rep) {
+  const fs::path img_dir = split_dir / "images", lbl_dir = split_dir / "labels";
+  fs::create_directories(img_dir);
+  fs::create_directories(lbl_dir);
+  Progress bar(rep.split + ": placing images", static_cast<int64_t>(plan.size()), "", opt.quiet ? nullptr : stderr);
+  for (size_t i = 0; i < plan.size(); ++i) {
+    bar.update(static_cast<int64_t>(i));
+    const PendingImage& img = *plan[i].image;
+    switch (place_file(plan[i].from, img_dir / (img.id + ".jpg"), opt.place)) {
       case Placed::kExisting: ++rep.existing; break;
       case Placed::kLinked: ++rep.linked; break;
       case Placed::kCopied: ++rep.copied; break;
@@ -223,33 +254,73 @@ void import_split(const fs::path& src, const fs::path& out, const std::string& c
     for (int c : img.classes) ++rep.per_class[static_cast<size_t>(c)];
     rep.boxes += static_cast<int64_t>(img.classes.size());
   }
-  bar.update(static_cast<int64_t>(images.size()));
+  bar.update(static_cast<int64_t>(plan.size()));
   bar.finish();
-  // The lists of left-out images; a stale list from an earlier run goes.
+}
+
+// The lists of left-out images; a list of ours from an earlier run that is
+// now empty goes.
+void write_left_out_lists(ImportOutput& output, const OpenImagesSplitReport& rep) {
   for (const auto& [name, list] : {std::pair{"missing_images.txt", &rep.missing}, std::pair{"corrupt_images.txt", &rep.corrupt}}) {
-    const fs::path file = out / rep.out_split / name;
-    if (!list->empty()) {
-      std::string text;
-      for (const auto& line : *list) text.append(line).append(1, '\n');
-      write_file_atomic(file, text);
-    } else {
-      std::error_code ec;
-      fs::remove(file, ec);
+    const std::string rel = rep.out_split + "/" + name;
+    if (list->empty()) {
+      output.release_file(rel);
+      continue;
     }
+    std::string text;
+    for (const auto& line : *list) text.append(line).append(1, '\n');
+    output.claim_file(rel);
+    write_file_atomic(output.dir() / rel, text);
   }
 }
 
+void write_split(const fs::path& src, ImportOutput& output, const std::vector<PendingImage>& images,
+                 const OpenImagesOptions& opt, OpenImagesSplitReport& rep) {
+  const std::vector<Placement> plan = plan_placements(src, images, opt, rep);
+  std::vector<std::string> ids;
+  ids.reserve(plan.size());
+  for (const auto& p : plan) ids.push_back(p.image->id);
+  output.claim_images(rep.out_split, ids);  // listed in the manifest before they exist
+  place_images(plan, output.dir() / rep.out_split, opt, rep);
+  output.settle_images(rep.out_split, ids);  // images of earlier runs not placed now go
+  write_left_out_lists(output, rep);
+}
+
+// A name YAML 1.1 readers (PyYAML, hence ultralytics) would read as a bool,
+// null or number when written plain; yaml-cpp quotes only what its own
+// YAML 1.2 reader would misread.
+bool needs_yaml11_quotes(const std::string& s) {
+  static const std::unordered_set<std::string> kWords = {
+      "y", "Y", "yes", "Yes", "YES", "n", "N", "no", "No", "NO", "true", "True", "TRUE", "false", "False", "FALSE",
+      "on", "On", "ON", "off", "Off", "OFF", "~", "null", "Null", "NULL", ""};
+  return kWords.count(s) > 0 || std::strchr("0123456789+-.", s[0]) != nullptr;
+}
+
+void emit_string(YAML::Emitter& y, const std::string& s) {
+  if (needs_yaml11_quotes(s)) y << YAML::DoubleQuoted;
+  y << s;
+}
+
+// data.yaml through yaml-cpp's emitter: any folder or class name (': ', ' #',
+// quotes, unicode) is quoted as needed and reads back as itself.
 std::string data_yaml_text(const fs::path& src, const fs::path& out, const std::vector<std::string>& names,
                            const std::vector<OpenImagesSplitReport>& splits) {
-  std::string y = "# YOLO dataset written by `auxft data openimages` from " + src.string() + "\n";
-  y += "# (AuXFT 31-class remap, IsDepiction == 1 boxes dropped)\n";
-  y += "path: " + fs::absolute(out).lexically_normal().string() + "\n";
+  YAML::Emitter y;
+  y << YAML::Comment("YOLO dataset written by `auxft data openimages` from " + src.string() +
+                     "\n(AuXFT 31-class remap, IsDepiction == 1 boxes dropped)");
+  y << YAML::BeginMap << YAML::Key << "path" << YAML::Value;
+  emit_string(y, fs::absolute(out).lexically_normal().string());
   for (const char* s : {"train", "val", "test"})
     for (const auto& r : splits)
-      if (r.out_split == s) y += std::string(s) + ": " + s + "/images\n";
-  y += "names:\n";
-  for (size_t i = 0; i < names.size(); ++i) y += "  " + std::to_string(i) + ": " + names[i] + "\n";
-  return y;
+      if (r.out_split == s) y << YAML::Key << s << YAML::Value << std::string(s) + "/images";
+  y << YAML::Key << "names" << YAML::Value << YAML::BeginMap;
+  for (size_t i = 0; i < names.size(); ++i) {
+    y << YAML::Key << i << YAML::Value;
+    emit_string(y, names[i]);
+  }
+  y << YAML::EndMap << YAML::EndMap;
+  if (!y.good()) throw DataError((out / "data.yaml").string() + ": cannot emit YAML: " + y.GetLastError());
+  return std::string(y.c_str()) + "\n";
 }
 
 }  // namespace
@@ -271,11 +342,49 @@ std::vector<std::pair<std::string, std::string>> read_class_descriptions(const s
   return out;
 }
 
+namespace {
+
+struct SplitInput {
+  std::string split, out_split, csv;
+};
+
+// The splits to import and their annotation CSVs; checked before anything is written.
+std::vector<SplitInput> resolve_splits(const fs::path& src, const OpenImagesOptions& opt) {
+  std::vector<SplitInput> out;
+  for (std::string split : opt.splits) {
+    if (split == "val") split = "validation";
+    if (split != "train" && split != "validation" && split != "test")
+      throw DataError("unknown split '" + split + "' (train, validation or test)");
+    const std::string csv_path = find_annotations(src, split);
+    if (csv_path.empty()) {
+      if (opt.splits_given)
+        data_error(opt.src, 0, "no annotation CSV for split '" + split + "' (e.g. " + split + "-annotations-bbox.csv)");
+      continue;
+    }
+    out.push_back({split, out_split_name(split), csv_path});
+  }
+  if (out.empty()) data_error(opt.src, 0, "no annotation CSVs found (e.g. validation-annotations-bbox.csv)");
+  return out;
+}
+
+ImportInputs import_inputs(const fs::path& src, const std::string& remap_path, const std::string& desc_path,
+                           const std::vector<SplitInput>& splits) {
+  ImportInputs in;
+  in.src = fs::absolute(src).lexically_normal().string();
+  in.remap_hash = ImportInputs::hash_file(remap_path);
+  in.classes_hash = ImportInputs::hash_file(desc_path);
+  for (const auto& s : splits) in.csvs.push_back(ImportInputs::csv_identity(s.out_split, s.csv));
+  return in;
+}
+
+}  // namespace
+
 OpenImagesReport import_openimages(const OpenImagesOptions& opt) {
   const fs::path src(opt.src), out(opt.out);
   std::error_code ec;
   if (!fs::is_directory(src, ec)) data_error(opt.src, 0, "OpenImages source folder does not exist");
-  const ClassRemap remap = ClassRemap::load(opt.remap.empty() ? find_table(kRemapTableName) : opt.remap);
+  const std::string remap_path = opt.remap.empty() ? find_table(kRemapTableName) : opt.remap;
+  const ClassRemap remap = ClassRemap::load(remap_path);
   const std::string desc_path = opt.classes.empty() ? find_descriptions(src, opt.splits) : opt.classes;
   if (desc_path.empty())
     data_error(opt.src, 0, "no class-descriptions CSV found (e.g. oidv6-class-descriptions.csv); pass --classes");
@@ -306,25 +415,29 @@ OpenImagesReport import_openimages(const OpenImagesOptions& opt) {
     std::fprintf(stderr, "\n");
   }
 
-  for (std::string split : opt.splits) {
-    if (split == "val") split = "validation";
-    if (split != "train" && split != "validation" && split != "test")
-      throw DataError("unknown split '" + split + "' (train, validation or test)");
-    const std::string csv_path = find_annotations(src, split);
-    if (csv_path.empty()) {
-      if (opt.splits_given)
-        data_error(opt.src, 0, "no annotation CSV for split '" + split + "' (e.g. " + split + "-annotations-bbox.csv)");
-      continue;
-    }
-    OpenImagesSplitReport rep;
-    rep.split = split;
-    rep.out_split = out_split_name(split);
-    import_split(src, out, csv_path, mid_to_id, remap.num_classes(), opt, rep);
-    report.splits.push_back(std::move(rep));
+  const std::vector<SplitInput> splits = resolve_splits(src, opt);
+  const ImportInputs inputs = import_inputs(src, remap_path, desc_path, splits);
+  // Every CSV is read before the output is touched: a malformed row stops
+  // the run with the output folder as it was.
+  std::vector<std::vector<PendingImage>> pending;
+  for (const auto& s : splits) {
+    OpenImagesSplitReport& rep = report.splits.emplace_back();
+    rep.split = s.split;
+    rep.out_split = s.out_split;
+    rep.csv = s.csv;
+    rep.per_class.assign(static_cast<size_t>(remap.num_classes()), 0);
+    pending.push_back(read_split_annotations(s.csv, mid_to_id, opt, rep));
   }
-  if (report.splits.empty()) data_error(opt.src, 0, "no annotation CSVs found (e.g. validation-annotations-bbox.csv)");
+  ImportOutput output = ImportOutput::claim(out, inputs, opt.replace);
+  for (size_t i = 0; i < splits.size(); ++i) {
+    write_split(src, output, pending[i], opt, report.splits[i]);
+    pending[i] = {};
+  }
   report.data_yaml = (out / "data.yaml").string();
+  output.claim_file("data.yaml");
   write_file_atomic(report.data_yaml, data_yaml_text(src, out, report.names, report.splits));
+  report.output_state = output_state_name(output.state());
+  report.files_removed = output.files_removed();
   return report;
 }
 
@@ -363,6 +476,11 @@ std::string format_report(const OpenImagesReport& r) {
     if (sp.missing_images > 0) s += "  missing images listed in " + sp.out_split + "/missing_images.txt\n";
     if (sp.corrupt_images > 0) s += "  corrupt images listed in " + sp.out_split + "/corrupt_images.txt\n";
   }
+  if (r.output_state == "resumed") s += "output: an earlier import of the same inputs, brought up to date";
+  else if (r.output_state == "replaced") s += "output: an earlier import of other inputs, replaced";
+  else s += "output: new";
+  if (r.files_removed > 0) s += " (" + std::to_string(r.files_removed) + " files of earlier runs removed)";
+  s += "\n";
   s += "dataset: " + r.data_yaml + "\n";
   return s;
 }

@@ -8,15 +8,21 @@
 //    with the table's target id;
 //  - per image: one "id cx cy w h" line per kept box, cx = XMin + w/2,
 //    w = XMax - XMin (same for y), values in Python str(float) form; exact
-//    duplicate lines are dropped (ultralytics drops them when loading);
+//    duplicate lines are dropped (ultralytics drops them when loading; found
+//    with a hash set per image, so one image with 100k boxes stays linear);
 //  - out/<split>/images/<ImageID>.jpg (hard link, else copy) and
 //    out/<split>/labels/<ImageID>.txt, split names train, val, test;
-//    out/data.yaml with the 31 names.
+//    out/data.yaml with the 31 names (emitted by yaml-cpp, so any folder or
+//    class name reads back as itself).
 // The annotation CSV is streamed (the train file is ~2.3 GB). A malformed row
 // is an error naming file:line, or with `lenient` a warning, skipped and
 // counted. A missing image is counted, listed in out/<split>/missing_images.txt
-// and skipped; so is a truncated or undecodable one (corrupt_images.txt). Re-running is idempotent: files already in place are not
-// touched, and every write is temp file + rename.
+// and skipped; so is a truncated or undecodable one (corrupt_images.txt).
+// The output folder is marked as ours by a manifest (data/openimages_output.h):
+// a re-run with the same inputs resumes and ends exactly as a fresh import
+// (a complete one rewrites nothing); other inputs are refused unless
+// `replace`; a non-empty folder we did not make is refused. Every write is
+// temp file + rename.
 //
 // Inputs found under src (first match wins):
 //  - class descriptions: oidv6-class-descriptions.csv, oidv7-class-descriptions.csv,
@@ -47,6 +53,7 @@ struct OpenImagesOptions {
   std::string classes;            // class-descriptions CSV; empty = search src
   PlaceMode place = PlaceMode::kAuto;
   bool lenient = false;           // bad rows: warn + count instead of an error
+  bool replace = false;           // out holds an import of other inputs: delete its files, import afresh
   int max_warnings = 20;
   bool quiet = false;             // no progress bars or summary on stderr
 };
@@ -75,9 +82,12 @@ struct OpenImagesReport {
   std::vector<std::string> remap_missing;  // table display names absent from the descriptions
   std::vector<OpenImagesSplitReport> splits;
   std::string data_yaml;
+  std::string output_state;                // "new", "resumed" (same inputs as before) or "replaced"
+  int64_t files_removed = 0;               // files of earlier runs removed (replaced or stale)
 };
 
-// Throws DataError on missing inputs or (unless lenient) a malformed row.
+// Throws DataError on missing inputs, (unless lenient) a malformed row, or an
+// output folder it may not write into (see above).
 OpenImagesReport import_openimages(const OpenImagesOptions& opt);
 
 // Per-class table and totals, as the CLI prints them at the end.

@@ -1,5 +1,5 @@
-// Reading the oracle cache: manifest, memory-mapped shards, staleness checks
-// (see data/oracle_cache.h, docs/oracle_cache.md).
+// Reading the oracle cache: manifest, memory-mapped shards, staleness and
+// checksum checks (see data/oracle_cache.h, docs/oracle_cache.md).
 #include "data/oracle_cache.h"
 
 #include <fcntl.h>
@@ -7,6 +7,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstring>
 #include <unordered_map>
@@ -52,6 +53,7 @@ struct OracleCache::Impl {
     std::string error;
   };
   struct Shard {
+    std::string path;
     const uint8_t* base = nullptr;
     size_t len = 0;
     bool complete = false;
@@ -66,6 +68,9 @@ struct OracleCache::Impl {
   std::vector<Entry> entries;
   std::unordered_map<std::string, int64_t> index;
   std::vector<Shard> shards;
+  // Per entry: its checksum verified in this process (1) or not yet (0).
+  // Set once, by whichever loader thread reads the entry first.
+  std::unique_ptr<std::atomic<uint8_t>[]> verified;
 
   ~Impl() {
     for (auto& s : shards)
@@ -106,8 +111,24 @@ struct OracleCache::Impl {
                         std::to_string(size) + ", mtime_ns " + std::to_string(e.mtime_ns) + " -> " +
                         std::to_string(mtime) + "); re-run `auxft cache-oracle` to update it");
     }
-    return reinterpret_cast<const uint16_t*>(s.base + s.header.data_offset +
-                                             entry_bytes * static_cast<uint64_t>(i % shard_size));
+    const auto* data = reinterpret_cast<const uint16_t*>(s.base + s.header.data_offset +
+                                                         entry_bytes * static_cast<uint64_t>(i % shard_size));
+    verify_once(image, i, data);
+    return data;
+  }
+
+  // Checks the entry's checksum the first time it is read: one pass over
+  // bytes that are about to be read anyway (cost: docs/oracle_cache.md).
+  void verify_once(const std::string& image, int64_t i, const uint16_t* data) const {
+    std::atomic<uint8_t>& done = verified[static_cast<size_t>(i)];
+    if (done.load(std::memory_order_acquire)) return;
+    const Shard& s = shards[static_cast<size_t>(i / shard_size)];
+    const int64_t slot = i % shard_size;
+    if (fnv1a64(data, entry_bytes) != s.header.records[static_cast<size_t>(slot)].checksum)
+      fail(image, "corrupt entry: checksum mismatch in " + s.path + ", entry " + std::to_string(slot) + " (key '" +
+                      entries[static_cast<size_t>(i)].key +
+                      "'); run `auxft cache-oracle` on this cache again to recompute it");
+    done.store(1, std::memory_order_release);
   }
 };
 
@@ -120,8 +141,14 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
   json j;
   uint8_t fp[8];
   std::vector<std::pair<std::string, bool>> shard_info;  // file, complete
+  std::string text;
   try {
-    j = json::parse(read_text_file(mpath));
+    text = read_regular_file(mpath);
+  } catch (const CacheError& e) {
+    throw CacheError("oracle cache " + dir + ": " + e.what());
+  }
+  try {
+    j = json::parse(text);
     if (j.value("format", "") != kFormatName || j.value("version", 0) != static_cast<int>(kVersion))
       throw CacheError("not an auxft oracle cache of version " + std::to_string(kVersion));
     m.cfg = config_from_json(j.at("config"));
@@ -139,11 +166,17 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
       m.entries.push_back(std::move(x));
     }
     fingerprint_bytes(j.at("fingerprint").get<std::string>(), fp);
-    for (const auto& sj : j.at("shards")) shard_info.emplace_back(sj.at("file").get<std::string>(), sj.at("complete").get<bool>());
+    for (const auto& sj : j.at("shards")) {
+      const std::string file = sj.at("file").get<std::string>();
+      if (!is_plain_file_name(file))
+        throw CacheError("shards[" + std::to_string(shard_info.size()) + "].file '" + file +
+                         "' is not a plain file name in the cache folder");
+      shard_info.emplace_back(file, sj.at("complete").get<bool>());
+    }
   } catch (const CacheError& e) {
-    throw CacheError("oracle cache " + dir + ": " + e.what());
+    throw CacheError("oracle cache " + dir + ": " + mpath + ": " + e.what());
   } catch (const std::exception& e) {
-    throw CacheError("oracle cache " + dir + ": malformed " + kManifest + ": " + e.what());
+    throw CacheError("oracle cache " + dir + ": malformed " + mpath + ": " + e.what());
   }
   m.canonical_root = m.root.empty() ? fs::path() : fs::weakly_canonical(fs::absolute(m.root));
   m.C = m.cfg.oracle.channels;
@@ -156,16 +189,22 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
     Impl::Shard s;
     s.complete = complete;
     const int64_t k = static_cast<int64_t>(m.shards.size());
+    s.path = dir + "/" + file;
     if (s.complete) {
-      const std::string path = dir + "/" + file;
-      const int fd = ::open(path.c_str(), O_RDONLY);
-      if (fd < 0) throw CacheError("oracle cache " + dir + ": cannot open " + path + ": " + std::strerror(errno));
+      const std::string& path = s.path;
+      int fd = -1;
+      try {
+        fd = open_regular_file(path);
+      } catch (const CacheError& e) {
+        throw CacheError("oracle cache " + dir + ": " + e.what());
+      }
       struct stat st;
-      ::fstat(fd, &st);
+      if (::fstat(fd, &st) != 0) st.st_size = 0;
       s.len = static_cast<size_t>(st.st_size);
       void* p = s.len ? ::mmap(nullptr, s.len, PROT_READ, MAP_SHARED, fd, 0) : MAP_FAILED;
+      const std::string map_error = s.len ? std::strerror(errno) : "empty file";
       ::close(fd);
-      if (p == MAP_FAILED) throw CacheError("oracle cache " + dir + ": cannot map " + path);
+      if (p == MAP_FAILED) throw CacheError("oracle cache " + dir + ": cannot map " + path + ": " + map_error);
       s.base = static_cast<const uint8_t*>(p);
       m.shards.push_back(s);  // owned by impl from here on (unmapped on error too)
       Impl::Shard& sh = m.shards.back();
@@ -187,6 +226,7 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
       m.shards.push_back(s);
     }
   }
+  m.verified = std::make_unique<std::atomic<uint8_t>[]>(m.entries.size());
   OracleCache c;
   c.impl_ = std::move(impl);
   return c;

@@ -16,9 +16,12 @@
 //    complete shards (and temp files, removed by the next run); resuming
 //    recomputes exactly the shards that are missing or whose images changed.
 //  - Reads: OracleCache maps every shard read-only (mmap) and is safe to
-//    share between loader threads. A missing or failed entry, or an image
-//    whose size or mtime changed since caching (stale), is a
-//    CacheError naming the image and the cache.
+//    share between loader threads. A missing or failed entry, an image
+//    whose size or mtime changed since caching (stale), or an entry whose
+//    checksum does not verify (checked the first time it is read in the
+//    process) is a CacheError naming the image, the shard and the cache.
+//  - Only regular files are opened (a FIFO or device is refused before it
+//    can block), and the manifest names shards inside the cache folder only.
 #pragma once
 
 #include <cstdint>
@@ -71,9 +74,23 @@ std::vector<CacheImage> plan_cache_images(const std::string& data_yaml, const st
                                           std::string* root_out = nullptr);
 
 // Loads an image as the oracle input (3, imgsz, imgsz) float32 RGB in [0,1];
-// throws (any std::exception) when it cannot, which marks the entry failed.
+// throws when it cannot. An exception about the image (CacheError, a decode
+// error) marks its entry failed for good; one about the machine
+// (std::bad_alloc, std::system_error such as too many open files, OpenCV's
+// out-of-memory) stops the run with a CacheError instead, recording nothing,
+// so that the next run retries the image.
 using CacheImageLoader = std::function<Tensor(const CacheImage&)>;
 CacheImageLoader default_cache_loader(const CacheConfig& cfg);
+
+// The largest canvas a cache may be made at, and the largest shard file
+// (shard_size entries): a typo such as --imgsz 14000 is refused upfront
+// instead of creating multi-GB shards.
+inline constexpr int kMaxCacheImgsz = 2048;
+inline constexpr uint64_t kMaxShardBytes = uint64_t{4} << 30;  // 4 GiB
+// Throws CacheError unless imgsz is a positive multiple of the oracle's patch
+// of at most kMaxCacheImgsz, shard_size is positive with a shard of at most
+// kMaxShardBytes, and resize is "linear" or "eval".
+void check_cache_config(const CacheConfig& cfg);
 
 struct CacheWriteOptions {
   int batch = 1;        // images per oracle call (within a shard)
@@ -89,14 +106,19 @@ struct CacheWriteOptions {
 
 struct CacheWriteReport {
   int64_t images = 0, computed = 0, reused = 0, failed = 0;
+  int64_t corrupt = 0;  // entries of earlier runs whose checksum failed, recomputed (part of computed)
   int64_t shards = 0, shards_written = 0, shards_reused = 0;
   int64_t overflowed = 0;  // feature values beyond the float16 range (stored as +-inf)
   double seconds = 0;
   std::string summary() const;
 };
 
-// Creates or resumes the cache in dir. Throws CacheError when dir holds a
-// cache with another configuration (unless overwrite).
+// Creates or resumes the cache in dir. Entries of an earlier run are
+// kept when their stamps and checksums verify; an entry whose checksum
+// fails is recomputed (report.corrupt). Throws CacheError when dir holds a
+// cache with another configuration (unless overwrite), on a transient
+// failure (see CacheImageLoader; nothing is recorded for it), and when every
+// image failed (the manifest is written first).
 CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& cfg,
                                     const std::vector<CacheImage>& images, nn::Oracle& oracle,
                                     const CacheWriteOptions& opt = {});

@@ -3,14 +3,17 @@
 #include "data/oracle_cache_format.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 
 #include "nn/sha256.h"
+#include "util/atomic_file.h"
 
 namespace auxft::data::cache_format {
 
@@ -28,6 +31,22 @@ T get(const uint8_t* p, uint64_t off) {
 }
 
 std::string errno_str() { return std::strerror(errno); }
+
+const char* file_kind(mode_t mode) {
+  if (S_ISDIR(mode)) return "a directory";
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISSOCK(mode)) return "a socket";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
+  return "not a plain file";
+}
+
+int hex_digit(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
 
 }  // namespace
 
@@ -169,7 +188,49 @@ std::string fingerprint_hex(const nlohmann::json& config) {
 }
 
 void fingerprint_bytes(const std::string& hex, uint8_t out[8]) {
-  for (int i = 0; i < 8; ++i) out[i] = static_cast<uint8_t>(std::stoi(hex.substr(2 * i, 2), nullptr, 16));
+  const bool hex64 = hex.size() == 64 && std::all_of(hex.begin(), hex.end(), [](char c) { return hex_digit(c) >= 0; });
+  if (!hex64) throw CacheError("fingerprint '" + hex + "' is not a 64-digit hex SHA-256");
+  for (int i = 0; i < 8; ++i) out[i] = static_cast<uint8_t>(16 * hex_digit(hex[2 * i]) + hex_digit(hex[2 * i + 1]));
+}
+
+int open_regular_file(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) throw CacheError("cannot open " + path + ": " + errno_str());
+  struct stat st;
+  if (::fstat(fd, &st) != 0) {
+    const std::string why = errno_str();
+    ::close(fd);
+    throw CacheError("cannot stat " + path + ": " + why);
+  }
+  if (!S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw CacheError(path + " is not a regular file (" + file_kind(st.st_mode) + ")");
+  }
+  return fd;
+}
+
+std::string read_regular_file(const std::string& path) {
+  const int fd = open_regular_file(path);
+  std::string out;
+  char buf[1 << 16];
+  for (;;) {
+    const ssize_t r = ::read(fd, buf, sizeof buf);
+    if (r < 0 && errno == EINTR) continue;
+    if (r < 0) {
+      const std::string why = errno_str();
+      ::close(fd);
+      throw CacheError("cannot read " + path + ": " + why);
+    }
+    if (r == 0) break;
+    out.append(buf, static_cast<size_t>(r));
+  }
+  ::close(fd);
+  return out;
+}
+
+bool is_plain_file_name(const std::string& name) {
+  return !name.empty() && name.find('/') == std::string::npos && name.find('\0') == std::string::npos &&
+         name.find("..") == std::string::npos && name != ".";
 }
 
 void fsync_dir(const std::string& dir) {
@@ -181,7 +242,7 @@ void fsync_dir(const std::string& dir) {
 }
 
 void write_durable(const std::string& path, const std::string& bytes) {
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  const std::string tmp = util::temp_path_for(path).string();
   const int fd = ::open(tmp.c_str(), O_CREAT | O_TRUNC | O_WRONLY, 0644);
   if (fd < 0) throw CacheError("oracle cache: cannot create " + tmp + ": " + errno_str());
   uint64_t done = 0;
@@ -200,10 +261,10 @@ void write_durable(const std::string& path, const std::string& bytes) {
     ::unlink(tmp.c_str());
     throw CacheError("oracle cache: fsync of " + tmp + " failed: " + errno_str());
   }
-  if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string why = errno_str();
-    ::unlink(tmp.c_str());
-    throw CacheError("oracle cache: cannot rename " + tmp + " to " + path + ": " + why);
+  try {
+    util::commit_file(tmp, path);  // the one rename, with the kill-test fault hook
+  } catch (const std::exception& e) {
+    throw CacheError(std::string("oracle cache: ") + e.what());
   }
   const std::string parent = std::filesystem::path(path).parent_path().string();
   fsync_dir(parent.empty() ? "." : parent);

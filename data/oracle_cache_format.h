@@ -66,7 +66,19 @@ std::string shard_name(int64_t k);  // "shard-00042.bin"
 nlohmann::json config_to_json(const CacheConfig& cfg, int64_t grid_h, int64_t grid_w);
 CacheConfig config_from_json(const nlohmann::json& j);
 std::string fingerprint_hex(const nlohmann::json& config);
+// The first 8 bytes of a 64-digit hex SHA-256; throws CacheError on anything else.
 void fingerprint_bytes(const std::string& hex, uint8_t out[8]);
+
+// Opens a file read-only, refusing anything that is not a regular file (a
+// FIFO would block open() forever, a device would read endlessly): the open
+// itself does not block (O_NONBLOCK) and fstat decides. Returns the fd;
+// throws CacheError naming the file.
+int open_regular_file(const std::string& path);
+// The whole content of a regular file (open_regular_file, then read).
+std::string read_regular_file(const std::string& path);
+// A shard file name from a manifest: a plain name in the cache folder (no
+// '/', no "..", not empty), so that it cannot point anywhere else.
+bool is_plain_file_name(const std::string& name);
 
 // Writes bytes to path atomically: temp file in the same folder, fsync,
 // rename, fsync of the folder. Throws CacheError.

@@ -2,26 +2,30 @@
 // docs/oracle_cache.md).
 //
 // Run order: lock the folder, drop temp files of killed runs, decide for
-// every shard whether the file on disk can be kept (header matches the plan:
-// same configuration fingerprint, position and per-image stamps; either the
-// manifest says it is complete or its checksums verify), then compute the
-// others in order, each as temp file -> fsync -> rename -> manifest rewrite.
-// Images are loaded one batch ahead on a helper thread.
+// every shard what of the file on disk can be kept (its header must match the
+// plan: same configuration fingerprint, position and per-image stamps; then
+// each entry whose checksum verifies is kept), then compute the rest in
+// order, each shard as temp file -> fsync -> rename -> manifest rewrite.
+// Images are loaded one batch ahead on a helper thread. A failure of the
+// image (undecodable) is recorded as a failed entry; a failure of the machine
+// (out of memory, too many open files) stops the run and records nothing.
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
+#include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
-#include <fstream>
 #include <future>
 #include <memory>
 #include <map>
 #include <sstream>
+#include <system_error>
 
 #include "data/float16.h"
 #include "core/ops/ops.h"
@@ -41,6 +45,7 @@ std::string CacheWriteReport::summary() const {
   std::ostringstream os;
   os << images << " images in " << shards << " shards: " << computed << " computed, " << reused << " kept from an "
      << "earlier run, " << failed << " failed; " << shards_written << " shards written, " << shards_reused << " kept";
+  if (corrupt) os << "; " << corrupt << " recomputed (checksum mismatch)";
   if (overflowed) os << "; " << overflowed << " values beyond the float16 range stored as inf";
   return os.str();
 }
@@ -93,6 +98,45 @@ CacheImageLoader default_cache_loader(const CacheConfig& cfg) {
 
 namespace {
 
+// The most entries of entry_bytes a shard file of at most kMaxShardBytes holds.
+uint64_t max_shard_images(uint64_t entry_bytes) {
+  uint64_t n = kMaxShardBytes / entry_bytes;
+  while (n > 0 && data_offset_for(n) + n * entry_bytes > kMaxShardBytes) --n;
+  return n;
+}
+
+}  // namespace
+
+void check_cache_config(const CacheConfig& cfg) {
+  const int64_t patch = cfg.oracle.patch;
+  const std::string imgsz = "imgsz " + std::to_string(cfg.imgsz);
+  if (patch <= 0 || cfg.oracle.channels <= 0)
+    throw CacheError("oracle cache: oracle " + cfg.oracle.name + " has no patch size or channel count");
+  if (cfg.imgsz <= 0 || cfg.imgsz % patch != 0)
+    throw CacheError("oracle cache: " + imgsz + " is not a positive multiple of " + std::to_string(patch) +
+                     " (the patch size of " + cfg.oracle.name + ")");
+  if (cfg.imgsz > kMaxCacheImgsz)
+    throw CacheError("oracle cache: " + imgsz + " is larger than " + std::to_string(kMaxCacheImgsz) +
+                     " (the largest canvas a cache is made at; training runs at 672)");
+  if (cfg.resize != "linear" && cfg.resize != "eval")
+    throw CacheError("oracle cache: resize must be 'linear' or 'eval', got '" + cfg.resize + "'");
+  const std::string shard = "shard size " + std::to_string(cfg.shard_size);
+  if (cfg.shard_size <= 0) throw CacheError("oracle cache: " + shard + " must be positive");
+  const int64_t grid = cfg.imgsz / patch;
+  const uint64_t entry_bytes = uint64_t{2} * static_cast<uint64_t>(cfg.oracle.channels * grid * grid);
+  const uint64_t n = static_cast<uint64_t>(cfg.shard_size);
+  if (n > max_shard_images(entry_bytes)) {
+    char gib[32];
+    std::snprintf(gib, sizeof gib, "%.1f", (static_cast<double>(n) * static_cast<double>(entry_bytes)) / (1 << 30));
+    throw CacheError("oracle cache: " + shard + " at " + imgsz + " makes shard files of " + gib + " GiB (" +
+                     std::to_string(entry_bytes) + " bytes per image); the limit is " +
+                     std::to_string(kMaxShardBytes >> 30) + " GiB, at most " +
+                     std::to_string(max_shard_images(entry_bytes)) + " images per shard");
+  }
+}
+
+namespace {
+
 // Holds an exclusive flock on CACHE/.lock for the writer's lifetime.
 class DirLock {
  public:
@@ -123,52 +167,76 @@ struct Plan {
   int64_t shard_count(int64_t k, int64_t n) const { return std::min(shard_size, n - k * shard_size); }
 };
 
-// Up to n bytes from the start of a file (fewer if it is shorter).
-std::string read_prefix(const std::string& path, uint64_t n) {
-  std::ifstream in(path, std::ios::binary);
-  std::string out(n, '\0');
-  in.read(out.data(), static_cast<std::streamsize>(n));
-  out.resize(static_cast<size_t>(std::max<std::streamsize>(0, in.gcount())));
-  return out;
+// Closes a file descriptor when it goes out of scope.
+struct FdCloser {
+  int fd = -1;
+  ~FdCloser() {
+    if (fd >= 0) ::close(fd);
+  }
+};
+
+// Reads exactly len bytes at off; false on a short read or an error.
+bool pread_all(int fd, void* data, uint64_t len, uint64_t off) {
+  auto* c = static_cast<char*>(data);
+  while (len > 0) {
+    const ssize_t r = ::pread(fd, c, len, static_cast<off_t>(off));
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) return false;
+    c += r, off += static_cast<uint64_t>(r), len -= static_cast<uint64_t>(r);
+  }
+  return true;
 }
 
-// Whether shard k on disk holds exactly the planned entries. Reads the
-// header only, plus the payload when the old manifest does not vouch for it.
-bool shard_reusable(const Plan& p, int64_t k, const std::vector<CacheImage>& images, bool manifest_complete,
-                    const std::map<std::string, std::string>& old_errors) {
+// What of shard k on disk can be kept.
+struct ShardCheck {
+  bool usable = false;     // header and every slot's stamp match the plan
+  ShardHeader header;
+  std::vector<bool> keep;  // per slot: checksum verified (a failed entry: and its reason known)
+  int64_t corrupt = 0;     // slots whose checksum failed
+  int64_t kept() const { return usable ? std::count(keep.begin(), keep.end(), true) : 0; }
+  bool all_kept() const { return usable && kept() == static_cast<int64_t>(keep.size()); }
+};
+
+// Checks shard k against the plan and verifies every entry's checksum (a
+// full read of the file: what a rerun costs). Throws CacheError when the
+// path is something other than a regular file.
+ShardCheck check_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& images,
+                       const std::map<std::string, std::string>& old_errors) {
+  ShardCheck c;
   const std::string path = p.dir + "/" + shard_name(k);
   std::error_code ec;
-  const uint64_t file_size = fs::file_size(path, ec);
-  if (ec) return false;
+  if (!fs::exists(path, ec)) return c;
+  FdCloser f{open_regular_file(path)};
+  struct stat st;
+  if (::fstat(f.fd, &st) != 0) return c;
+  const uint64_t file_size = static_cast<uint64_t>(st.st_size);
   const int64_t n = p.shard_count(k, static_cast<int64_t>(images.size()));
-  const std::string head = read_prefix(path, data_offset_for(static_cast<uint64_t>(n)));
-  if (head.size() != data_offset_for(static_cast<uint64_t>(n))) return false;
-  ShardHeader h;
-  if (!decode_header(reinterpret_cast<const uint8_t*>(head.data()), head.size(), file_size, h).empty()) return false;
+  std::string head(data_offset_for(static_cast<uint64_t>(n)), '\0');
+  if (!pread_all(f.fd, head.data(), head.size(), 0)) return c;
+  ShardHeader& h = c.header;
+  if (!decode_header(reinterpret_cast<const uint8_t*>(head.data()), head.size(), file_size, h).empty()) return c;
   if (std::memcmp(h.fingerprint, p.fp, 8) != 0 || h.first != static_cast<uint64_t>(k * p.shard_size) ||
       h.count != static_cast<uint64_t>(n) || h.C != p.C || h.h != p.gh || h.w != p.gw ||
       file_size != h.data_offset + h.entry_bytes * h.count)
-    return false;
-  std::ifstream in;
-  std::string entry;
-  if (!manifest_complete) {
-    in.open(path, std::ios::binary);
-    entry.resize(h.entry_bytes);
-  }
+    return c;
+  for (int64_t j = 0; j < n; ++j)
+    if (h.records[j].stamp != stamp_of(images[static_cast<size_t>(k * p.shard_size + j)])) return c;
+  c.usable = true;
+  c.keep.assign(static_cast<size_t>(n), false);
+  std::string entry(h.entry_bytes, '\0');
   for (int64_t j = 0; j < n; ++j) {
     const CacheImage& im = images[static_cast<size_t>(k * p.shard_size + j)];
-    if (h.records[j].stamp != stamp_of(im)) return false;
-    // A failed entry's reason lives in the manifest; without it, redo the shard.
-    if (h.records[j].status != 0 && !(manifest_complete && old_errors.count(im.key))) return false;
-    // A shard the old manifest does not vouch for (the run was killed between
-    // its rename and the manifest update) must also pass its checksums.
-    if (!manifest_complete) {
-      in.seekg(static_cast<std::streamoff>(h.data_offset + h.entry_bytes * j));
-      in.read(entry.data(), static_cast<std::streamsize>(h.entry_bytes));
-      if (!in || fnv1a64(entry.data(), h.entry_bytes) != h.records[j].checksum) return false;
+    const bool intact = pread_all(f.fd, entry.data(), h.entry_bytes, h.data_offset + h.entry_bytes * j) &&
+                        fnv1a64(entry.data(), h.entry_bytes) == h.records[j].checksum;
+    if (!intact) {
+      ++c.corrupt;
+      std::fprintf(stderr, "warning: %s entry %lld (key '%s'): checksum mismatch, recomputing it\n", path.c_str(),
+                   static_cast<long long>(j), im.key.c_str());
     }
+    // A failed entry's reason lives in the manifest; without it, redo the entry.
+    c.keep[static_cast<size_t>(j)] = intact && (h.records[j].status == 0 || old_errors.count(im.key));
   }
-  return true;
+  return c;
 }
 
 json build_manifest(const Plan& p, const CacheWriteOptions& opt, const std::vector<CacheImage>& images,
@@ -204,20 +272,46 @@ void write_manifest(const Plan& p, const json& m) { write_durable(p.dir + "/" + 
 
 struct Loaded {
   Tensor image;       // (3, S, S) or undefined
-  std::string error;  // why not
+  std::string error;  // why not (a fault of the image: recorded as a failed entry)
+};
+struct LoadedBatch {
+  std::vector<Loaded> items;
+  std::string stop;  // a fault of the machine (memory, file descriptors): the run stops
 };
 
-std::vector<Loaded> load_batch(const CacheImageLoader& load, const std::vector<CacheImage>& images, int64_t from,
-                               int64_t to, int64_t S) {
-  std::vector<Loaded> out(static_cast<size_t>(to - from));
-  for (int64_t i = from; i < to; ++i) {
-    Loaded& l = out[static_cast<size_t>(i - from)];
+// Whether a loader exception is about the machine rather than the image, so
+// that the image must not be recorded as unreadable.
+bool is_transient(const std::exception& e) {
+  if (dynamic_cast<const std::bad_alloc*>(&e)) return true;
+  if (dynamic_cast<const std::system_error*>(&e)) return true;  // EMFILE, ENOMEM, filesystem and stream errors
+  if (const auto* cv_err = dynamic_cast<const cv::Exception*>(&e)) return cv_err->code == cv::Error::StsNoMem;
+  return false;
+}
+
+std::string describe_transient(const std::exception& e) {
+  if (dynamic_cast<const std::bad_alloc*>(&e)) return std::string("out of memory (") + e.what() + ")";
+  if (dynamic_cast<const cv::Exception*>(&e)) return std::string("out of memory (OpenCV: ") + e.what() + ")";
+  return e.what();
+}
+
+// Loads images[idx[from]] .. images[idx[to - 1]].
+LoadedBatch load_batch(const CacheImageLoader& load, const std::vector<CacheImage>& images,
+                       const std::vector<int64_t>& idx, size_t from, size_t to, int64_t S) {
+  LoadedBatch out;
+  out.items.resize(to - from);
+  for (size_t i = from; i < to; ++i) {
+    Loaded& l = out.items[i - from];
+    const CacheImage& im = images[static_cast<size_t>(idx[i])];
     try {
-      l.image = load(images[static_cast<size_t>(i)]);
+      l.image = load(im);
       if (l.image.shape() != Shape{3, S, S} || l.image.dtype() != DType::f32)
         l.error = "loader returned " + shape_str(l.image.shape()) + ", expected [3, " + std::to_string(S) + ", " +
                   std::to_string(S) + "] float32";
     } catch (const std::exception& e) {
+      if (is_transient(e)) {
+        out.stop = im.path + ": " + describe_transient(e) + " while loading it";
+        return out;
+      }
       l.error = e.what();
     }
     if (!l.error.empty()) l.image = Tensor();
@@ -225,10 +319,28 @@ std::vector<Loaded> load_batch(const CacheImageLoader& load, const std::vector<C
   return out;
 }
 
-// Computes shard k into a temp file and renames it into place.
+// The temp file of a shard being written; removed unless committed.
+struct TempShard {
+  std::string path;
+  int fd = -1;
+  bool committed = false;
+  ~TempShard() {
+    if (fd >= 0) ::close(fd);
+    if (!committed) ::unlink(path.c_str());
+  }
+};
+
+std::string key_list(const std::vector<CacheImage>& images, const std::vector<int64_t>& idx) {
+  std::string out;
+  for (int64_t i : idx) out += (out.empty() ? "" : ", ") + images[static_cast<size_t>(i)].key;
+  return out;
+}
+
+// Writes shard k into a temp file and renames it into place: the entries
+// `old` keeps are copied from the file on disk, the others computed.
 void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& images, nn::Oracle& oracle,
-                   const CacheWriteOptions& opt, const CacheImageLoader& load, Progress* bar,
-                   CacheWriteReport& rep, std::map<std::string, std::string>& errors) {
+                   const CacheWriteOptions& opt, const CacheImageLoader& load, Progress* bar, CacheWriteReport& rep,
+                   std::map<std::string, std::string>& errors, const ShardCheck& old) {
   const int64_t first = k * p.shard_size, n = p.shard_count(k, static_cast<int64_t>(images.size()));
   ShardHeader h;
   h.C = static_cast<uint32_t>(p.C), h.h = static_cast<uint32_t>(p.gh), h.w = static_cast<uint32_t>(p.gw);
@@ -239,76 +351,108 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
   std::memcpy(h.fingerprint, p.fp, 8);
   h.records.resize(static_cast<size_t>(n));
 
-  const std::string path = p.dir + "/" + shard_name(k), tmp = path + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_CREAT | O_TRUNC | O_WRONLY, 0644);
-  if (fd < 0) throw CacheError("oracle cache: cannot create " + tmp + ": " + std::strerror(errno));
-  struct Closer {
-    int fd;
-    ~Closer() {
-      if (fd >= 0) ::close(fd);
-    }
-  } closer{fd};
+  const std::string path = p.dir + "/" + shard_name(k);
+  TempShard tmp;
+  tmp.path = path + ".tmp." + std::to_string(::getpid());
+  tmp.fd = ::open(tmp.path.c_str(), O_CREAT | O_TRUNC | O_WRONLY | O_CLOEXEC, 0644);
+  if (tmp.fd < 0) throw CacheError("oracle cache: cannot create " + tmp.path + ": " + std::strerror(errno));
   auto pwrite_all = [&](const void* data, uint64_t len, uint64_t off) {
     const auto* c = static_cast<const char*>(data);
     while (len > 0) {
-      const ssize_t w = ::pwrite(fd, c, len, static_cast<off_t>(off));
+      const ssize_t w = ::pwrite(tmp.fd, c, len, static_cast<off_t>(off));
       if (w < 0 && errno == EINTR) continue;
-      if (w <= 0) throw CacheError("oracle cache: write to " + tmp + " failed (disk full?): " + std::strerror(errno));
+      if (w <= 0)
+        throw CacheError("oracle cache: write to " + tmp.path + " failed (disk full?): " + std::strerror(errno));
       c += w, off += static_cast<uint64_t>(w), len -= static_cast<uint64_t>(w);
     }
   };
-  if (::ftruncate(fd, static_cast<off_t>(h.data_offset + h.entry_bytes * h.count)) != 0)
-    throw CacheError("oracle cache: cannot size " + tmp + ": " + std::strerror(errno));
+  if (::ftruncate(tmp.fd, static_cast<off_t>(h.data_offset + h.entry_bytes * h.count)) != 0)
+    throw CacheError("oracle cache: cannot size " + tmp.path + ": " + std::strerror(errno));
+
+  // The verified entries of the file on disk, copied as they are.
+  std::vector<int64_t> todo;  // global indices to compute
+  if (old.kept() > 0) {
+    FdCloser src{open_regular_file(path)};
+    std::string entry(p.entry_bytes, '\0');
+    for (int64_t slot = 0; slot < n; ++slot) {
+      if (!old.keep[static_cast<size_t>(slot)]) continue;
+      const uint64_t off = h.data_offset + p.entry_bytes * static_cast<uint64_t>(slot);
+      if (!pread_all(src.fd, entry.data(), p.entry_bytes, off) ||
+          fnv1a64(entry.data(), p.entry_bytes) != old.header.records[static_cast<size_t>(slot)].checksum)
+        throw CacheError("oracle cache: " + path + " changed while it was being repaired; run cache-oracle again");
+      pwrite_all(entry.data(), p.entry_bytes, off);
+      h.records[static_cast<size_t>(slot)] = old.header.records[static_cast<size_t>(slot)];
+    }
+  }
+  for (int64_t slot = 0; slot < n; ++slot)
+    if (!(old.usable && old.keep[static_cast<size_t>(slot)])) todo.push_back(first + slot);
 
   const std::vector<uint16_t> zeros(p.entry_bytes / 2, 0);
   std::vector<uint16_t> half(p.entry_bytes / 2);
-  const int64_t B = std::max(1, opt.batch), per = p.C * p.gh * p.gw;
-  std::future<std::vector<Loaded>> next =
-      std::async(std::launch::async, load_batch, std::cref(load), std::cref(images), first, std::min(first + B, first + n), p.S);
-  for (int64_t b0 = first; b0 < first + n; b0 += B) {
-    const int64_t b1 = std::min(b0 + B, first + n);
-    std::vector<Loaded> batch = next.get();
-    if (b1 < first + n)
-      next = std::async(std::launch::async, load_batch, std::cref(load), std::cref(images), b1,
-                        std::min(b1 + B, first + n), p.S);
-    std::vector<int64_t> ok;
-    for (int64_t i = b0; i < b1; ++i)
-      if (batch[static_cast<size_t>(i - b0)].image.defined()) ok.push_back(i);
+  const size_t B = static_cast<size_t>(opt.batch), T = todo.size();
+  const int64_t per = p.C * p.gh * p.gw;
+  std::future<LoadedBatch> next;
+  if (T > 0)
+    next = std::async(std::launch::async, load_batch, std::cref(load), std::cref(images), std::cref(todo), size_t{0},
+                      std::min(B, T), p.S);
+  for (size_t b0 = 0; b0 < T; b0 += B) {
+    const size_t b1 = std::min(b0 + B, T);
+    LoadedBatch batch = next.get();
+    if (!batch.stop.empty())
+      throw CacheError("oracle cache " + p.dir + ": " + batch.stop +
+                       "; that is not a fault of the image, so nothing was recorded for it: free memory or other "
+                       "resources (or lower --imgsz / --batch) and run cache-oracle again to retry");
+    if (b1 < T)
+      next = std::async(std::launch::async, load_batch, std::cref(load), std::cref(images), std::cref(todo), b1,
+                        std::min(b1 + B, T), p.S);
+    std::vector<int64_t> ok;  // global indices of the loaded images
+    for (size_t t = b0; t < b1; ++t)
+      if (batch.items[t - b0].image.defined()) ok.push_back(todo[t]);
     Tensor feats;
     if (!ok.empty()) {
-      Tensor x = Tensor::empty({static_cast<int64_t>(ok.size()), 3, p.S, p.S});
-      for (size_t j = 0; j < ok.size(); ++j)
-        std::memcpy(x.data<float>() + j * 3 * p.S * p.S, batch[static_cast<size_t>(ok[j] - b0)].image.data<float>(),
-                    sizeof(float) * 3 * p.S * p.S);
-      feats = oracle.compute(x);
+      try {
+        Tensor x = Tensor::empty({static_cast<int64_t>(ok.size()), 3, p.S, p.S});
+        size_t j = 0;
+        for (size_t t = b0; t < b1; ++t)
+          if (batch.items[t - b0].image.defined())
+            std::memcpy(x.data<float>() + j++ * 3 * p.S * p.S, batch.items[t - b0].image.data<float>(),
+                        sizeof(float) * 3 * p.S * p.S);
+        feats = oracle.compute(x);
+      } catch (const std::bad_alloc&) {
+        throw CacheError("oracle cache " + p.dir + ": the oracle " + oracle.info().name + " ran out of memory on " +
+                         std::to_string(ok.size()) + " images at imgsz " + std::to_string(p.S) + " (" +
+                         key_list(images, ok) + "); nothing was recorded for them: lower --batch (or --imgsz) and "
+                         "run cache-oracle again");
+      }
       const Shape want{static_cast<int64_t>(ok.size()), p.C, p.gh, p.gw};
       if (feats.shape() != want || feats.dtype() != DType::f32 || !feats.is_contiguous())
         throw CacheError("oracle " + oracle.info().name + " returned " + shape_str(feats.shape()) + ", expected " +
                          shape_str(want));
     }
     size_t j = 0;
-    for (int64_t i = b0; i < b1; ++i) {
-      const int64_t slot = i - first;
+    for (size_t t = b0; t < b1; ++t) {
+      const int64_t i = todo[t], slot = i - first;
+      const CacheImage& im = images[static_cast<size_t>(i)];
       Record& r = h.records[static_cast<size_t>(slot)];
-      const Loaded& l = batch[static_cast<size_t>(i - b0)];
+      const Loaded& l = batch.items[t - b0];
       if (!l.image.defined()) {
         r.status = 1;
         r.checksum = fnv1a64(zeros.data(), p.entry_bytes);
-        errors[images[static_cast<size_t>(i)].key] = l.error;
+        errors[im.key] = l.error;
         ++rep.failed;
-        std::fprintf(stderr, "warning: %s: %s (no oracle features cached)\n", images[static_cast<size_t>(i)].path.c_str(),
-                     l.error.c_str());
+        std::fprintf(stderr, "warning: %s: %s (no oracle features cached)\n", im.path.c_str(), l.error.c_str());
       } else {
         const float* f = feats.data<float>() + static_cast<int64_t>(j++) * per;
         for (int64_t e = 0; e < per; ++e) {
           half[static_cast<size_t>(e)] = float_to_half(f[e]);
           rep.overflowed += (half[static_cast<size_t>(e)] & 0x7FFFu) == 0x7C00u;
         }
+        r.status = 0;
         r.checksum = fnv1a64(half.data(), p.entry_bytes);
         pwrite_all(half.data(), p.entry_bytes, h.data_offset + p.entry_bytes * static_cast<uint64_t>(slot));
-        errors.erase(images[static_cast<size_t>(i)].key);
+        errors.erase(im.key);
       }
-      r.stamp = stamp_of(images[static_cast<size_t>(i)]);
+      r.stamp = stamp_of(im);
       ++rep.computed;
       if (bar) bar->advance();
       if (opt.after_image) opt.after_image(rep.computed);
@@ -316,12 +460,44 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
   }
   const std::string head = encode_header(h);
   pwrite_all(head.data(), head.size(), 0);
-  if (::fsync(fd) != 0) throw CacheError("oracle cache: fsync of " + tmp + " failed: " + std::strerror(errno));
-  ::close(fd);
-  closer.fd = -1;
-  if (::rename(tmp.c_str(), path.c_str()) != 0)
-    throw CacheError("oracle cache: cannot rename " + tmp + " to " + path + ": " + std::strerror(errno));
+  if (::fsync(tmp.fd) != 0) throw CacheError("oracle cache: fsync of " + tmp.path + " failed: " + std::strerror(errno));
+  ::close(tmp.fd);
+  tmp.fd = -1;
+  if (::rename(tmp.path.c_str(), path.c_str()) != 0)
+    throw CacheError("oracle cache: cannot rename " + tmp.path + " to " + path + ": " + std::strerror(errno));
+  tmp.committed = true;
   fsync_dir(p.dir);
+}
+
+// The parts of an earlier run's manifest the writer uses.
+struct OldManifest {
+  bool present = false;  // a manifest of this format that could be read
+  std::string fingerprint;
+  json config;
+  std::map<std::string, std::string> errors;  // key -> why the image could not be read
+};
+
+// Reads the manifest an earlier run left. One that cannot be used (malformed
+// JSON, fields of the wrong type) is treated as lost, with a warning: the
+// shards are then verified one by one. Throws CacheError when the path is
+// not a regular file.
+OldManifest read_old_manifest(const std::string& path) {
+  OldManifest old;
+  if (!fs::exists(path)) return old;
+  const std::string text = read_regular_file(path);
+  try {
+    const json j = json::parse(text);
+    if (!j.is_object() || j.value("format", "") != kFormatName) return old;
+    old.fingerprint = j.at("fingerprint").get<std::string>();
+    old.config = j.value("config", json::object());
+    for (const auto& e : j.value("entries", json::array()))
+      if (e.contains("error")) old.errors[e.at("key").get<std::string>()] = e.at("error").get<std::string>();
+    old.present = true;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "warning: %s cannot be used (%s); verifying the shards one by one\n", path.c_str(), e.what());
+    return OldManifest{};
+  }
+  return old;
 }
 
 // Leftovers of killed runs and shards beyond the plan.
@@ -349,12 +525,10 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
   const nn::OracleInfo& info = oracle.info();
   if (info.name != cfg.oracle.name || info.weights_hash != cfg.oracle.weights_hash)
     throw CacheError("oracle cache: the configuration names oracle " + cfg.oracle.name + " but got " + info.name);
-  if (cfg.imgsz <= 0 || cfg.imgsz % info.patch != 0)
-    throw CacheError("oracle cache: imgsz " + std::to_string(cfg.imgsz) + " is not a multiple of the patch size " +
-                     std::to_string(info.patch));
-  if (cfg.shard_size <= 0) throw CacheError("oracle cache: shard size must be positive");
-  if (cfg.resize != "linear" && cfg.resize != "eval")
-    throw CacheError("oracle cache: resize must be 'linear' or 'eval', got '" + cfg.resize + "'");
+  CacheConfig checked = cfg;
+  checked.oracle.patch = info.patch, checked.oracle.channels = info.channels;
+  check_cache_config(checked);
+  if (opt.batch < 1) throw CacheError("oracle cache: batch " + std::to_string(opt.batch) + " must be at least 1");
   for (size_t i = 1; i < images.size(); ++i)
     if (!(images[i - 1].key < images[i].key))
       throw CacheError("oracle cache: image keys must be unique and sorted (" + images[i - 1].key + ", " +
@@ -374,20 +548,16 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
 
   // What an earlier run left.
   const std::string manifest_path = dir + "/" + kManifest;
-  json old;
-  bool have_old = false;
-  if (fs::exists(manifest_path)) {
-    try {
-      old = json::parse(read_text_file(manifest_path));
-      have_old = old.value("format", "") == kFormatName;
-    } catch (const std::exception&) {
-      have_old = false;  // unreadable: shards are still checked one by one
-    }
+  OldManifest old;
+  try {
+    old = read_old_manifest(manifest_path);
+  } catch (const CacheError& e) {
+    throw CacheError("oracle cache " + dir + ": " + e.what());
   }
-  if (have_old && old.value("fingerprint", "") != p.fp_hex) {
+  if (old.present && old.fingerprint != p.fp_hex) {
     if (!opt.overwrite) {
       std::string diff;
-      for (const auto& op : json::diff(old.value("config", json::object()), p.config)) {
+      for (const auto& op : json::diff(old.config, p.config)) {
         diff += (diff.empty() ? "" : "; ") + op.value("path", std::string()) + " -> " + op.value("value", json()).dump();
       }
       throw CacheError("oracle cache " + dir + " was made with another configuration (" + diff +
@@ -396,40 +566,39 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
     for (const auto& e : fs::directory_iterator(dir))
       if (e.path().filename().string().rfind("shard-", 0) == 0) fs::remove(e.path());
     fs::remove(manifest_path);
-    have_old = false;
+    old = OldManifest{};
   }
   clean_dir(p);
-  std::map<std::string, std::string> old_errors;
-  std::map<std::string, bool> old_complete;  // shard file -> complete in the old manifest
-  if (have_old) {
-    for (const auto& e : old.value("entries", json::array()))
-      if (e.contains("error")) old_errors[e.at("key").get<std::string>()] = e.at("error").get<std::string>();
-    for (const auto& s : old.value("shards", json::array()))
-      old_complete[s.at("file").get<std::string>()] = s.value("complete", false);
-  }
 
   CacheWriteReport rep;
   rep.images = static_cast<int64_t>(images.size());
   rep.shards = p.shards;
   std::vector<bool> complete(static_cast<size_t>(p.shards), false);
+  std::vector<ShardCheck> checks(static_cast<size_t>(p.shards));
   std::map<std::string, std::string> errors;
   int64_t todo = 0;
   for (int64_t k = 0; k < p.shards; ++k) {
-    const bool vouched = old_complete.count(shard_name(k)) && old_complete[shard_name(k)];
-    complete[k] = shard_reusable(p, k, images, vouched, old_errors);
+    ShardCheck& c = checks[static_cast<size_t>(k)];
+    try {
+      c = check_shard(p, k, images, old.errors);
+    } catch (const CacheError& e) {
+      throw CacheError("oracle cache " + dir + ": " + e.what());
+    }
+    rep.corrupt += c.corrupt;
+    complete[k] = c.all_kept();
+    if (complete[k]) ++rep.shards_reused;
     const int64_t n = p.shard_count(k, rep.images);
-    if (complete[k]) {
-      ++rep.shards_reused;
-      rep.reused += n;
-      for (int64_t j = 0; j < n; ++j) {
-        const std::string& key = images[static_cast<size_t>(k * p.shard_size + j)].key;
-        if (auto it = old_errors.find(key); it != old_errors.end()) {
-          errors[key] = it->second;
-          ++rep.failed;
-        }
+    rep.reused += c.kept();
+    todo += n - c.kept();
+    // Kept failed entries keep their reasons (check_shard keeps only those that have one).
+    for (int64_t j = 0; j < n && c.usable; ++j) {
+      const std::string& key = images[static_cast<size_t>(k * p.shard_size + j)].key;
+      const auto reason = old.errors.find(key);
+      if (c.keep[static_cast<size_t>(j)] && c.header.records[static_cast<size_t>(j)].status != 0 &&
+          reason != old.errors.end()) {
+        errors[key] = reason->second;
+        ++rep.failed;
       }
-    } else {
-      todo += n;
     }
   }
   write_manifest(p, build_manifest(p, opt, images, errors, complete));
@@ -439,7 +608,7 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
     if (opt.progress) bar = std::make_unique<Progress>("cache-oracle " + info.name, todo);
     for (int64_t k = 0; k < p.shards; ++k) {
       if (complete[k]) continue;
-      compute_shard(p, k, images, oracle, opt, load, bar.get(), rep, errors);
+      compute_shard(p, k, images, oracle, opt, load, bar.get(), rep, errors, checks[static_cast<size_t>(k)]);
       complete[k] = true;
       ++rep.shards_written;
       write_manifest(p, build_manifest(p, opt, images, errors, complete));
@@ -447,6 +616,11 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
     if (bar) bar->finish();
   }
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (rep.images > 0 && rep.failed == rep.images) {
+    const auto& [key, why] = *errors.begin();
+    throw CacheError("oracle cache " + dir + ": all " + std::to_string(rep.images) + " images failed (the first, " +
+                     key + ": " + why + "); no features are cached: check the dataset's images");
+  }
   return rep;
 }
 

@@ -45,6 +45,25 @@ void write_annotated(const std::filesystem::path& dst, const cv::Mat& img) {
   jpg.replace_extension(".jpg");
   if (!cv::imwrite(jpg.string(), img)) throw std::runtime_error("cannot write " + jpg.string());
 }
+
+struct PreparedInput {
+  cv::Mat img;  // as decoded (BGR)
+  Tensor x;     // letterboxed network input [1, 3, H, W]
+};
+
+// Decodes and letterboxes one file. Throws std::runtime_error naming the file
+// for whatever is the image's own fault (missing, empty, corrupt, or so thin
+// that a side scales to 0 pixels), which the caller reports and skips.
+PreparedInput prepare_input(const std::string& path, int imgsz, const LetterboxOptions& lb) {
+  PreparedInput in;
+  in.img = read_image(path);
+  try {
+    in.x = image_to_tensor(letterbox(in.img, imgsz, imgsz, lb).image);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("cannot use image '" + path + "': " + e.what());
+  }
+  return in;
+}
 }  // namespace
 
 PredictSummary predict_files(nn::YoloV8& model, const std::vector<std::filesystem::path>& files,
@@ -59,16 +78,16 @@ PredictSummary predict_files(nn::YoloV8& model, const std::vector<std::filesyste
   for (size_t i = 0; i < files.size(); ++i) {
     const std::string path = files[i].string();
     const auto t0 = Clock::now();
-    cv::Mat img;
+    PreparedInput in;
     try {
-      img = read_image(path);
+      in = prepare_input(path, opt.imgsz, lb);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "image %zu/%zu %s: skipped: %s\n", i + 1, files.size(), path.c_str(), e.what());
       sum.skipped.push_back(path + ": " + e.what());
       continue;
     }
-    const Letterboxed boxed = letterbox(img, opt.imgsz, opt.imgsz, lb);
-    const Tensor x = image_to_tensor(boxed.image);
+    cv::Mat& img = in.img;
+    const Tensor& x = in.x;
     const auto t1 = Clock::now();
     Tensor y;
     {

@@ -5,7 +5,8 @@
 //   <out>/<image file name>     the image with boxes, class names and scores
 //   <out>/labels/<stem>.txt     "class cx cy w h conf" rows, normalised
 //   raw .npy (optional)         the head output [1, 4 + nc, N] float32
-// An image that cannot be read is reported and skipped; the rest go on.
+// An image that cannot be read, or cannot be letterboxed (a side that scales
+// to 0 pixels, e.g. 4000x1), is reported and skipped; the rest go on.
 #pragma once
 
 #include <cstdio>
@@ -29,7 +30,7 @@ struct PredictOptions {
 
 struct PredictSummary {
   int done = 0;
-  std::vector<std::string> skipped;  // "path: reason"
+  std::vector<std::string> skipped;  // "path: reason" (unreadable or degenerate images)
   double ms_pre = 0, ms_inf = 0, ms_post = 0;  // totals over the done images
   int64_t last_h = 0, last_w = 0;             // network input shape of the last image
 };

@@ -3,10 +3,12 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <cstdio>
 #include <exception>
 #include <mutex>
 #include <set>
+#include <system_error>
 #include <thread>
 
 #include "data/files.h"
@@ -14,6 +16,7 @@
 #include "data/synth_objects.h"
 #include "data/synth_scene.h"
 #include "data/synth_util.h"
+#include "util/threads.h"
 
 namespace auxft::data {
 
@@ -49,8 +52,15 @@ void parallel_items(int64_t n, int threads, const std::function<void(int64_t)>& 
       }
     }
   };
+  // The calling thread works too, so at most min(threads, n) - 1 helpers, and
+  // never more than util::kMaxThreads in all. The output does not depend on
+  // the count, so when the system refuses a thread the ones started finish.
+  const int64_t helpers = std::min<int64_t>(util::clamp_thread_count(threads), n) - 1;
   std::vector<std::thread> pool;
-  for (int t = 1; t < std::max(1, threads); ++t) pool.emplace_back(work);
+  try {
+    for (int64_t t = 0; t < helpers; ++t) pool.emplace_back(work);
+  } catch (const std::system_error&) {
+  }
   work();
   for (auto& t : pool) t.join();
   if (error) std::rethrow_exception(error);
@@ -183,7 +193,9 @@ SynthReport generate_synth(const SynthOptions& opt) {
   if (opt.test_images >= 0) sc.test = opt.test_images;
   const ClassRemap remap = ClassRemap::load(opt.remap.empty() ? find_table(kRemapTableName) : opt.remap);
   for (int c = 0; c < static_cast<int>(synth_classes().size()); ++c) target_id_of(remap, c);  // names all known
-  const int threads = opt.threads > 0 ? opt.threads : std::max(1u, std::thread::hardware_concurrency());
+  const int threads = util::checked_thread_count(opt.threads, "synth: threads") > 0
+                          ? opt.threads
+                          : util::clamp_thread_count(std::thread::hardware_concurrency());
   std::atomic<int64_t> written{0};
 
   SynthReport rep;

@@ -33,7 +33,7 @@ struct SynthOptions {
   uint64_t seed = 0;
   std::string scale = "small";  // "small" (seconds; tests, default job) or "full"
   std::string remap;            // remap table; empty = find_table(kRemapTableName)
-  int threads = 0;              // 0 = hardware concurrency
+  int threads = 0;              // 0 = hardware concurrency; 1..util::kMaxThreads, else std::invalid_argument
   bool quiet = false;
   // Overrides of the scale's image counts (>= 0), for tests.
   int train_images = -1, val_images = -1, test_images = -1;

@@ -23,8 +23,9 @@ struct ScaleConfig {
 };
 ScaleConfig scale_config(const std::string& scale);  // throws on an unknown scale
 
-// Runs f(i) for every i in [0, n) on `threads` threads (each i exactly once);
-// rethrows the first exception after all threads stop.
+// Runs f(i) for every i in [0, n) on `threads` threads (each i exactly once),
+// clamped to [1, min(n, util::kMaxThreads)]; fewer if the system refuses one.
+// Rethrows the first exception after all threads stop.
 void parallel_items(int64_t n, int threads, const std::function<void(int64_t)>& f);
 
 // JPEG (quality 92) bytes of an image.

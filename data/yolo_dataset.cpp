@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <climits>
 #include <cstdio>
 #include <set>
 #include <sstream>
@@ -41,6 +42,38 @@ std::vector<std::string> parse_names(const std::string& file, const YAML::Node& 
     ++expect;
   }
   return names;
+}
+
+// `idmap:` {fine_id: coarse_id}, checked entry by entry so that
+// idmap_vector() and the remapping can index by it: a key is a fine class id
+// in [0, n_fine) and appears once; a value is a coarse id in [0, n_coarse)
+// (n_coarse 0 = no coarse_names: any id in int range).
+std::map<int, int> parse_idmap(const std::string& file, const YAML::Node& node, int64_t n_fine, int64_t n_coarse) {
+  std::map<int, int> idmap;
+  if (!node) return idmap;
+  if (!node.IsMap()) data_error(file, node.Mark().line + 1, "'idmap' must be a dict fine_id: coarse_id");
+  const int64_t coarse_end = n_coarse > 0 ? n_coarse : INT_MAX;
+  std::map<int, int64_t> line_of;
+  for (const auto& kv : node) {
+    const int64_t line = kv.first.Mark().line + 1;
+    long long fine = 0, coarse = 0;  // wider than int: 2147483648 is out of range, not wrapped
+    if (!YAML::convert<long long>::decode(kv.first, fine))
+      data_error(file, line, "idmap: fine id '" + kv.first.Scalar() + "' is not an integer");
+    const std::string entry = "idmap " + std::to_string(fine) + " -> ";
+    if (!YAML::convert<long long>::decode(kv.second, coarse))
+      data_error(file, line, entry + "'" + kv.second.Scalar() + "': the coarse id is not an integer");
+    if (fine < 0 || fine >= n_fine)
+      data_error(file, line, entry + std::to_string(coarse) + ": fine id " + std::to_string(fine) + " is not in [0, " +
+                                 std::to_string(n_fine) + ")");
+    if (coarse < 0 || coarse >= coarse_end)
+      data_error(file, line, entry + std::to_string(coarse) + " is not a coarse id in [0, " + std::to_string(coarse_end) + ")");
+    const auto [it, fresh] = line_of.emplace(static_cast<int>(fine), line);
+    if (!fresh)
+      data_error(file, line, "idmap: fine id " + std::to_string(fine) + " appears twice (first on line " +
+                                 std::to_string(it->second) + ")");
+    idmap[static_cast<int>(fine)] = static_cast<int>(coarse);
+  }
+  return idmap;
 }
 
 std::vector<fs::path> parse_sources(const std::string& file, const YAML::Node& node, const fs::path& root) {
@@ -110,18 +143,13 @@ DataYaml DataYaml::load(const std::string& path) {
     d.names = parse_names(path, y["names"], "names");
     d.coarse_names = parse_names(path, y["coarse_names"], "coarse_names");
     d.fine_names = parse_names(path, y["fine_names"], "fine_names");
-    if (const auto m = y["idmap"]) {
-      if (!m.IsMap()) data_error(path, m.Mark().line + 1, "'idmap' must be a dict fine_id: coarse_id");
-      for (const auto& kv : m) d.idmap[kv.first.as<int>()] = kv.second.as<int>();
-    }
     if (d.names.empty() && !d.fine_names.empty()) d.names = d.fine_names;  // as the reference loaders do
   } catch (const YAML::Exception& e) {
     data_error(path, e.mark.line + 1, std::string("bad value: ") + e.msg);
   }
   if (d.names.empty()) data_error(path, 0, "missing 'names'");
-  for (const auto& [fine, coarse] : d.idmap)
-    if (coarse < 0 || (!d.coarse_names.empty() && coarse >= static_cast<int>(d.coarse_names.size())))
-      data_error(path, 0, "idmap " + std::to_string(fine) + " -> " + std::to_string(coarse) + " is not a coarse id");
+  d.idmap = parse_idmap(path, y["idmap"], static_cast<int64_t>(d.fine_class_count()),
+                        static_cast<int64_t>(d.coarse_names.size()));
   return d;
 }
 
@@ -133,11 +161,17 @@ const std::vector<fs::path>& DataYaml::split(const std::string& name) const {
   return it->second;
 }
 
+size_t DataYaml::fine_class_count() const { return fine_names.empty() ? names.size() : fine_names.size(); }
+
 std::vector<int> DataYaml::idmap_vector() const {
-  int n = static_cast<int>(fine_names.size());
-  for (const auto& [f, c] : idmap) n = std::max(n, f + 1);
-  std::vector<int> v(static_cast<size_t>(n), -1);
-  for (const auto& [f, c] : idmap) v[static_cast<size_t>(f)] = c;
+  std::vector<int> v(fine_class_count(), -1);
+  for (const auto& [f, c] : idmap) {
+    // load() checked every key; a DataYaml filled in by hand may not have been.
+    if (f < 0 || static_cast<size_t>(f) >= v.size())
+      data_error(file, 0, "idmap " + std::to_string(f) + " -> " + std::to_string(c) + ": fine id " + std::to_string(f) +
+                              " is not in [0, " + std::to_string(v.size()) + ")");
+    v[static_cast<size_t>(f)] = c;
+  }
   return v;
 }
 

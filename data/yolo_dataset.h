@@ -32,13 +32,19 @@ struct DataYaml {
   std::vector<std::string> names;
   // AuXFT evaluation-set extras (empty when absent).
   std::vector<std::string> coarse_names, fine_names;
-  std::map<int, int> idmap;  // fine -> coarse
+  // fine -> coarse. load() checks every entry: keys in [0, fine_class_count()),
+  // each once; values in [0, coarse_names.size()) (>= 0 without coarse_names).
+  std::map<int, int> idmap;
 
-  // Throws DataError naming the file on a missing or malformed key.
+  // Throws DataError naming the file (and line) on a missing or malformed key.
   static DataYaml load(const std::string& path);
   bool has_split(const std::string& split) const;
   const std::vector<fs::path>& split(const std::string& name) const;  // throws if absent
-  // fine id -> coarse id as a dense vector (size fine_names or max id + 1).
+  // The fine classes the idmap keys index: fine_names, else names.
+  size_t fine_class_count() const;
+  // fine id -> coarse id as a dense vector of fine_class_count() entries (-1 =
+  // unmapped). Throws DataError for a key outside it (only possible for a
+  // DataYaml not made by load()).
   std::vector<int> idmap_vector() const;
   std::vector<int> valid_coarse() const;  // sorted distinct idmap values
 };

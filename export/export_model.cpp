@@ -1,18 +1,22 @@
 // Export to the frozen safetensors file (see export_model.h).
 #include "export/export_model.h"
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "export/checkpoint_model.h"
 #include "export/fold_bn.h"
 #include "nn/safetensors.h"
 #include "nn/sha256.h"
-#include "nn/yolo/yolov8_io.h"
+#include "util/parse.h"
 
 namespace auxft::exporting {
 namespace {
+
+namespace fs = std::filesystem;
 
 std::string meta_or(const Metadata& m, const std::string& k, const std::string& dflt) {
   auto it = m.find(k);
@@ -24,8 +28,8 @@ std::string meta_or(const Metadata& m, const std::string& k, const std::string& 
 void record_oracle(const Metadata& ckpt, Metadata& m) {
   const std::string cache = meta_or(ckpt, "oracle_cache", "");
   m["oracle"] = meta_or(ckpt, "oracle", cache.empty() ? "unknown" : cache);
-  const std::filesystem::path manifest = std::filesystem::path(cache) / "manifest.json";
-  if (cache.empty() || !std::filesystem::exists(manifest)) return;
+  const fs::path manifest = fs::path(cache) / "manifest.json";
+  if (cache.empty() || !fs::exists(manifest)) return;
   try {
     std::ifstream in(manifest);
     const nlohmann::json j = nlohmann::json::parse(in);
@@ -38,40 +42,91 @@ void record_oracle(const Metadata& ckpt, Metadata& m) {
   }
 }
 
+// What gets exported of the loaded model: its own tensors (so every shape is
+// the model's), without num_batches_tracked and the constant DFL weights.
+nn::NamedTensors exportable_tensors(const CheckpointModel& cm) {
+  nn::NamedTensors state = cm.yolo->state_dict();
+  if (cm.translator)
+    for (auto& kv : cm.translator->state_dict()) state.push_back(kv);
+  nn::NamedTensors keep;
+  for (auto& kv : state)
+    if (kv.first.find("num_batches_tracked") == std::string::npos && kv.first.find(".dfl.") == std::string::npos)
+      keep.push_back(kv);
+  return keep;
+}
+
+int64_t count_batchnorms(const nn::NamedTensors& state) {
+  int64_t n = 0;
+  for (const auto& kv : state) {
+    const std::string& k = kv.first;
+    if (k.size() > 10 && k.compare(k.size() - 10, 10, ".bn.weight") == 0) ++n;
+  }
+  return n;
+}
+
+std::string joined_names(const std::vector<std::string>& names) {
+  std::string s;
+  for (const auto& n : names) s += (s.empty() ? "" : "\n") + n;
+  return s;
+}
+
+// True when `path` starts like a safetensors file whose metadata does not
+// mark it as an export: a training checkpoint, a weights file, a training
+// state. Only the header is read.
+bool is_unexported_safetensors(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  unsigned char len_bytes[8];
+  if (!in.read(reinterpret_cast<char*>(len_bytes), 8)) return false;
+  uint64_t n = 0;
+  for (int i = 7; i >= 0; --i) n = (n << 8) | len_bytes[i];
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  if (ec || n < 2 || n > size - 8 || n > (uint64_t{100} << 20)) return false;
+  std::string header(n, '\0');
+  if (!in.read(header.data(), static_cast<std::streamsize>(n))) return false;
+  const nlohmann::json j = nlohmann::json::parse(header, nullptr, false);
+  if (!j.is_object()) return false;
+  const auto meta = j.find("__metadata__");
+  const bool exported = meta != j.end() && meta->is_object() && meta->value("format", "") == "auxft-frozen-1";
+  return !exported;
+}
+
 }  // namespace
+
+void check_export_destination(const std::string& weights, const std::string& out, bool force) {
+  std::error_code ec;
+  if (!fs::exists(out, ec)) return;
+  // Any spelling of the same file, hard links included (same device and inode).
+  if (fs::equivalent(weights, out, ec))
+    throw std::runtime_error("--out " + out + " is the same file as --weights " + weights +
+                             ": refusing to replace the checkpoint being exported");
+  if (!force && is_unexported_safetensors(out))
+    throw std::runtime_error("--out " + out +
+                             " exists and is a training checkpoint or weights file (no auxft-frozen-1 format): refusing "
+                             "to overwrite it (pass --force to replace it)");
+}
 
 FoldedModel fold_checkpoint(const std::string& checkpoint) {
   nn::SafetensorsFile f = nn::read_safetensors(checkpoint);
-  if (meta_or(f.metadata, "format", "") == "auxft-frozen-1") {  // already exported
+  const CheckpointInfo info = checkpoint_info(f, checkpoint);
+  if (info.frozen) {  // already exported
+    check_frozen_tensors(f, info, checkpoint);
     return {f.tensors, f.metadata, 0};
   }
-  nn::NamedTensors keep;
-  int64_t bns = 0;
-  for (auto& [k, t] : f.tensors) {
-    if (k.rfind("model.", 0) != 0 && k.rfind("fmap", 0) != 0) continue;  // colmap.*, anything else
-    if (k.find("num_batches_tracked") != std::string::npos || k.find(".dfl.") != std::string::npos) continue;
-    if (k.size() > 10 && k.compare(k.size() - 10, 10, ".bn.weight") == 0) ++bns;
-    keep.emplace_back(k, t);
-  }
+  const CheckpointModel cm = load_checkpoint_model(f, checkpoint);
+  const nn::NamedTensors keep = exportable_tensors(cm);
   FoldedModel out;
   out.tensors = fold_batchnorm(keep);
-  out.folded = bns;
-  const nn::YoloV8Options yo = nn::infer_yolov8_options(f, checkpoint);
+  out.folded = count_batchnorms(keep);
   Metadata& m = out.metadata;
   m["format"] = "auxft-frozen-1";
-  m["arch"] = meta_or(f.metadata, "arch", std::string("yolov8") + yo.scale);
-  m["nc"] = meta_or(f.metadata, "nc", std::to_string(yo.nc));
-  std::string names = meta_or(f.metadata, "names", "");
-  if (names.empty() && f.metadata.count("auxft.names")) {
-    for (const auto& n : nn::parse_names_json(f.metadata.at("auxft.names"))) names += (names.empty() ? "" : "\n") + n;
-  }
-  m["names"] = names;
-  m["imgsz"] = meta_or(f.metadata, "imgsz", "640");
-  m["strides"] = meta_or(f.metadata, "strides", "8,16,32");
-  bool has_tr = false;
-  for (const auto& kv : out.tensors) has_tr = has_tr || kv.first.rfind("fmap", 0) == 0;
-  m["translator"] = has_tr ? meta_or(f.metadata, "translator", "3x3") : "none";
-  m["resample"] = meta_or(f.metadata, "resample", "reference");
+  m["arch"] = std::string("yolov8") + info.scale;
+  m["nc"] = std::to_string(info.nc);
+  m["names"] = joined_names(info.names);
+  m["imgsz"] = std::to_string(info.imgsz > 0 ? info.imgsz : 640);
+  m["strides"] = "8,16,32";
+  m["translator"] = cm.translator ? info.translator : "none";
+  m["resample"] = nn::to_string(info.resample);
   record_oracle(f.metadata, m);
   m["source"] = checkpoint;
   m["source_sha256"] = nn::sha256_file(checkpoint);
@@ -79,11 +134,12 @@ FoldedModel fold_checkpoint(const std::string& checkpoint) {
 }
 
 FrozenGraph graph_from_folded(const FoldedModel& f) {
-  const int64_t nc = std::stoll(f.metadata.at("nc"));
+  const int64_t nc = util::parse_int64(util::lookup(f.metadata, "nc", "export: folded metadata"), "export: folded metadata 'nc'");
   return build_frozen_graph(f.tensors, nc, nn::parse_resample_rule(meta_or(f.metadata, "resample", "reference")));
 }
 
-ExportSummary export_safetensors(const std::string& checkpoint, const std::string& out) {
+ExportSummary export_safetensors(const std::string& checkpoint, const std::string& out, bool force) {
+  check_export_destination(checkpoint, out, force);
   FoldedModel f = fold_checkpoint(checkpoint);
   (void)graph_from_folded(f);  // fails here, not at load time, on a tensor the graph lacks
   nn::write_safetensors(out, f.tensors, f.metadata);

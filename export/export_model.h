@@ -34,7 +34,18 @@ struct FoldedModel {
 };
 FoldedModel fold_checkpoint(const std::string& checkpoint);
 
-ExportSummary export_safetensors(const std::string& checkpoint, const std::string& out);
+// The checkpoint is checked first (checkpoint_model.h): metadata within
+// bounds, every tensor loaded strictly into the model it describes, and BN
+// folded from the loaded model's tensors. Throws std::runtime_error naming
+// the file and the tensor or key.
+ExportSummary export_safetensors(const std::string& checkpoint, const std::string& out, bool force = false);
+
+// Refuses an --out that would destroy training work: the checkpoint itself
+// (any path to the same file, hard links included; --force does not help),
+// or another existing safetensors file that is not an export (a training
+// checkpoint, weights, a training state) unless force. Other existing files,
+// earlier exports and ONNX files included, may be replaced.
+void check_export_destination(const std::string& weights, const std::string& out, bool force);
 
 // Loads an exported file (or folds a checkpoint on the fly) into the runtime.
 struct LoadedFrozen {

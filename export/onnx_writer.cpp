@@ -14,6 +14,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "nn/yolo/postprocess.h"
+#include "util/atomic_file.h"
 
 namespace auxft::exporting {
 namespace {
@@ -311,13 +312,7 @@ void write_onnx(const std::string& path, const FrozenGraph& g, int64_t H, int64_
     o.io(12, "r1", s);
   }
   const std::string bytes = o.serialise(metadata);
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    if (!out) throw std::runtime_error("cannot write " + tmp);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) throw std::runtime_error("cannot rename " + tmp + " to " + path);
+  util::write_file_atomic(path, bytes);
 }
 
 }  // namespace auxft::exporting

@@ -9,6 +9,7 @@
 #include "core/ops/ops.h"
 #include "nn/dinov2.h"
 #include "nn/safetensors.h"
+#include "util/parse.h"
 
 namespace auxft::nn {
 
@@ -79,7 +80,7 @@ NamedTensors dinov2_to_hub_names(const NamedTensors& entries, DinoWeightNames* d
     }
     std::smatch m;
     if (std::regex_match(k, m, layer_re)) {
-      const int i = std::stoi(m[1].str());
+      const int i = util::parse_int(m[1].str(), "DINOv2 weights: layer index of '" + key + "'");
       const std::string rest = m[2].str(), prefix = "blocks." + std::to_string(i) + ".";
       if (auto it = block_renames().find(rest); it != block_renames().end()) {
         out.emplace_back(prefix + it->second, t);

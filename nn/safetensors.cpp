@@ -1,6 +1,8 @@
 // safetensors reader and writer (see nn/safetensors.h).
 #include "nn/safetensors.h"
 
+#include "util/atomic_file.h"
+
 #include <unistd.h>
 
 #include <algorithm>
@@ -155,18 +157,22 @@ SafetensorsFile read_safetensors(const std::string& path, DType float_dtype) {
     in.read(reinterpret_cast<char*>(buf.data()), static_cast<std::streamsize>(buf.size()));
     if (!in) fail(path, "tensor '" + e.name + "': cannot read its data");
     Tensor t;
+    // memcpy from an empty vector's null data() is UB even for 0 bytes: zero-size tensors skip it.
+    const auto copy_raw = [&buf](void* dst) {
+      if (!buf.empty()) std::memcpy(dst, buf.data(), buf.size());
+    };
     if (e.dtype == "I64") {
       t = Tensor::empty(e.shape, DType::i64);
-      std::memcpy(t.raw_data(), buf.data(), buf.size());
+      copy_raw(t.raw_data());
     } else {
       const int64_t n = numel_of(e.shape);
       Tensor src;
       if (e.dtype == "F32") {
         src = Tensor::empty(e.shape, DType::f32);
-        std::memcpy(src.raw_data(), buf.data(), buf.size());
+        copy_raw(src.raw_data());
       } else if (e.dtype == "F64") {
         src = Tensor::empty(e.shape, DType::f64);
-        std::memcpy(src.raw_data(), buf.data(), buf.size());
+        copy_raw(src.raw_data());
       } else {
         src = Tensor::empty(e.shape, DType::f32);
         float* d = src.data<float>();
@@ -209,7 +215,7 @@ void write_safetensors(const std::string& path, const NamedTensors& tensors,
   std::string h = header.dump();
   h.append((8 - h.size() % 8) % 8, ' ');  // align the data section to 8 bytes
 
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  const std::string tmp = util::temp_path_for(path).string();
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) fail(path, "cannot create the temporary file " + tmp);
@@ -226,9 +232,10 @@ void write_safetensors(const std::string& path, const NamedTensors& tensors,
       fail(path, "write failed (disk full?)");
     }
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    fail(path, "cannot rename the temporary file into place");
+  try {
+    util::commit_file(tmp, path);
+  } catch (const std::exception& e) {
+    fail(path, e.what());
   }
 }
 

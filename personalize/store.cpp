@@ -1,15 +1,23 @@
 // Prototype store (see store.h).
 #include "personalize/store.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <climits>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
+
+#include "util/atomic_file.h"
 
 namespace auxft::personalize {
 namespace {
@@ -20,6 +28,26 @@ bool all_finite(const std::vector<float>& v) {
   for (float x : v)
     if (!std::isfinite(x)) return false;
   return true;
+}
+
+// e[key] when it is an integer in [lo, hi] (0 <= lo <= hi), else nullopt and
+// *why = "<what> V is not ..." (a float, a string, a number out of range).
+std::optional<int64_t> bounded_integer(const json& e, const char* key, const std::string& what, int64_t lo, int64_t hi,
+                                       std::string* why) {
+  const json& v = e.at(key);
+  if (!v.is_number_integer()) {
+    *why = what + " " + v.dump() + " is not an integer";
+    return std::nullopt;
+  }
+  // Read unsigned values as unsigned: one above INT64_MAX would wrap in get<int64_t>().
+  const bool in_range = v.is_number_unsigned()
+                            ? v.get<uint64_t>() >= static_cast<uint64_t>(lo) && v.get<uint64_t>() <= static_cast<uint64_t>(hi)
+                            : v.get<int64_t>() >= lo && v.get<int64_t>() <= hi;
+  if (!in_range) {
+    *why = what + " " + v.dump() + " is not in [" + std::to_string(lo) + ", " + std::to_string(hi) + "]";
+    return std::nullopt;
+  }
+  return v.get<int64_t>();
 }
 
 }  // namespace
@@ -37,15 +65,21 @@ const StoreInstance& PrototypeStore::enroll(const std::string& name, int coarse,
       if (s.coarse != coarse)
         throw StoreError("enroll '" + name + "': enrolled as coarse class " + std::to_string(s.coarse) + ", not " +
                          std::to_string(coarse));
+      if (s.count >= kMaxCount)
+        throw StoreError("enroll '" + name + "': count " + std::to_string(s.count) + " is at the limit of " +
+                         std::to_string(kMaxCount) + " vectors per instance");
       Prototype p{s.coarse, s.fine, s.count, s.mean};
       running_mean_update(p, v);
       s.count = p.count;
       s.mean = p.mean;
       return s;
     }
-  int next = 0;
-  for (const StoreInstance& s : instances) next = std::max(next, s.fine + 1);
-  instances.push_back({name, next, coarse, coarse_name, 1, v});
+  int64_t next = 0;  // int64: fine + 1 of an instance built in memory may not fit an int
+  for (const StoreInstance& s : instances) next = std::max(next, static_cast<int64_t>(s.fine) + 1);
+  if (next >= kMaxFine)
+    throw StoreError("enroll '" + name + "': no fine id left (the next would be " + std::to_string(next) +
+                     ", fine ids are < " + std::to_string(kMaxFine) + ")");
+  instances.push_back({name, static_cast<int>(next), coarse, coarse_name, 1, v});
   return instances.back();
 }
 
@@ -92,19 +126,10 @@ void PrototypeStore::save(const std::string& path) const {
                               {"mean", s.mean}});
   const std::filesystem::path target(path);
   if (target.has_parent_path()) std::filesystem::create_directories(target.parent_path());
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw StoreError("cannot write " + tmp);
-    out << j.dump(1) << "\n";
-    out.flush();
-    if (!out) throw StoreError("cannot write " + tmp);
-  }
-  std::error_code ec;
-  std::filesystem::rename(tmp, target, ec);
-  if (ec) {
-    std::filesystem::remove(tmp);
-    throw StoreError("cannot rename " + tmp + " to " + path + ": " + ec.message());
+  try {
+    util::write_file_atomic(target, j.dump(1) + "\n");
+  } catch (const std::exception& e) {
+    throw StoreError(e.what());
   }
 }
 
@@ -131,17 +156,21 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
     for (const json& e : j.at("instances")) {
       StoreInstance i;
       i.name = e.at("name").get<std::string>();
-      i.fine = e.at("fine").get<int>();
-      i.coarse = e.at("coarse").get<int>();
-      i.coarse_name = e.value("coarse_name", "");
-      i.count = e.at("count").get<int64_t>();
-      i.mean = e.at("mean").get<std::vector<float>>();
       const std::string who = "instance '" + i.name + "'";
       if (i.name.empty()) fail("an instance has an empty name");
       if (!names.insert(i.name).second) fail(who + " appears twice");
-      if (i.fine < 0 || !fines.insert(i.fine).second) fail(who + ": fine id " + std::to_string(i.fine) + " negative or repeated");
-      if (i.coarse < 0) fail(who + ": negative coarse class");
-      if (i.count < 1) fail(who + ": count " + std::to_string(i.count) + " < 1");
+      std::string why;
+      auto integer = [&](const char* key, const std::string& what, int64_t lo, int64_t hi) {
+        const std::optional<int64_t> v = bounded_integer(e, key, what, lo, hi, &why);
+        if (!v) fail(who + ": " + why);
+        return *v;
+      };
+      i.fine = static_cast<int>(integer("fine", "fine id", 0, kMaxFine - 1));
+      i.coarse = static_cast<int>(integer("coarse", "coarse class", 0, INT_MAX));
+      i.count = integer("count", "count", 1, kMaxCount);
+      i.coarse_name = e.value("coarse_name", "");
+      i.mean = e.at("mean").get<std::vector<float>>();
+      if (!fines.insert(i.fine).second) fail(who + ": fine id " + std::to_string(i.fine) + " repeated");
       if (static_cast<int64_t>(i.mean.size()) != s.dim)
         fail(who + ": vector of length " + std::to_string(i.mean.size()) + ", dim is " + std::to_string(s.dim));
       if (!all_finite(i.mean)) fail(who + ": non-finite values");
@@ -152,6 +181,35 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
   } catch (const std::exception& e) {
     fail(std::string("malformed entry: ") + e.what());
   }
+  return s;
+}
+
+StoreLock::StoreLock(const std::string& store_path) {
+  const std::filesystem::path lock_path(store_path + ".lock");
+  if (lock_path.has_parent_path()) std::filesystem::create_directories(lock_path.parent_path());
+  fd_ = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw StoreError("cannot open the store lock " + lock_path.string() + ": " + std::strerror(errno));
+  int rc;
+  do rc = ::flock(fd_, LOCK_EX);
+  while (rc != 0 && errno == EINTR);
+  if (rc != 0) {
+    const int err = errno;
+    ::close(fd_);
+    throw StoreError("cannot lock " + lock_path.string() + ": " + std::strerror(err));
+  }
+}
+
+StoreLock::~StoreLock() { ::close(fd_); }  // closing the only descriptor releases the flock
+
+PrototypeStore update_store(const std::string& path, const std::function<void(PrototypeStore&)>& update) {
+  const StoreLock lock(path);
+  PrototypeStore s = std::filesystem::exists(path) ? PrototypeStore::load(path) : PrototypeStore{};
+  try {
+    update(s);
+  } catch (const StoreError& e) {
+    throw StoreError(path + ": " + e.what());
+  }
+  s.save(path);
   return s;
 }
 

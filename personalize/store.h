@@ -11,9 +11,22 @@
 // save() writes <path>.tmp.<pid> then renames it over path (atomic on POSIX:
 // a reader sees the old or the new file, never half of one). load() validates
 // everything and throws StoreError naming the file and the first problem.
+//
+// Writers: update_store() is the one read-modify-write of the store (what
+// `personalize enroll` runs). It holds an exclusive flock(2) on the sidecar
+// "<store>.lock" from before the load until after the rename, so concurrent
+// enrolments are serialised and none is lost. The lock is on a sidecar, not
+// on the store, because the rename replaces the store's inode: a lock on the
+// old inode would not exclude a writer that opened the new one. The sidecar
+// is left in place (removing it would reopen that race). Readers need no
+// lock: the rename is atomic.
+//
+// Bounds (checked by load() and enroll(), so no arithmetic on them overflows):
+// fine ids in [0, kMaxFine), counts in [1, kMaxCount], coarse ids in int range.
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -38,6 +51,11 @@ struct StoreInstance {
 class PrototypeStore {
  public:
   static constexpr const char* kFormat = "auxft-prototypes-1";
+  // Far above any personal store; small enough that the class id
+  // nc + fine and the fallback's summed counts (kMaxFine * kMaxCount = 2^60)
+  // fit their integer types.
+  static constexpr int kMaxFine = 1 << 20;
+  static constexpr int64_t kMaxCount = int64_t{1} << 40;
   std::string model_sha256;  // of the model file the vectors came from
   std::string features = "auxft";
   std::string pool = "mean";
@@ -46,7 +64,9 @@ class PrototypeStore {
 
   // Adds one vector to the instance `name` (running mean), creating it with
   // the next fine id when new. Throws StoreError on a dimension mismatch, a
-  // non-finite vector, or an existing name enrolled under another coarse class.
+  // non-finite vector, an existing name enrolled under another coarse class,
+  // an instance already at kMaxCount vectors, or no fine id left (kMaxFine).
+  // The store is unchanged when it throws.
   const StoreInstance& enroll(const std::string& name, int coarse, const std::string& coarse_name,
                               const std::vector<float>& v);
   // The instances as learner prototypes (fine ones; fallback centroids are
@@ -57,5 +77,24 @@ class PrototypeStore {
   void save(const std::string& path) const;
   static PrototypeStore load(const std::string& path);
 };
+
+// An exclusive flock(2) on "<store_path>.lock" (created, with its folder,
+// when missing), held for the object's lifetime. Blocks until it is free.
+class StoreLock {
+ public:
+  explicit StoreLock(const std::string& store_path);
+  ~StoreLock();
+  StoreLock(const StoreLock&) = delete;
+  StoreLock& operator=(const StoreLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+// The store's read-modify-write under its StoreLock: loads `path` (an empty
+// store when the file does not exist), runs `update` on it, saves it
+// atomically and returns it. When load or update throws, the file is left as
+// it was; a StoreError from update is rethrown with the path in front.
+PrototypeStore update_store(const std::string& path, const std::function<void(PrototypeStore&)>& update);
 
 }  // namespace auxft::personalize

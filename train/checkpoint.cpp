@@ -1,19 +1,53 @@
 #include "train/checkpoint.h"
 
+#include <cmath>
 #include <stdexcept>
 
 #include "nn/safetensors.h"
 
 namespace auxft::train {
 
+namespace {
+
+template <typename T>
+bool all_finite(const T* p, int64_t n) {
+  for (int64_t i = 0; i < n; ++i)
+    if (!std::isfinite(p[i])) return false;
+  return true;
+}
+
+bool is_finite_tensor(const Tensor& t) {
+  if (t.dtype() == DType::i64) return true;
+  const Tensor c = t.is_contiguous() ? t : t.contiguous_copy();
+  return c.dtype() == DType::f32 ? all_finite(c.data<float>(), c.numel()) : all_finite(c.data<double>(), c.numel());
+}
+
+// A checkpoint must never replace a good file with NaN weights.
+void require_finite(const std::string& path, const nn::NamedTensors& tensors) {
+  const std::string bad = first_non_finite(tensors);
+  if (!bad.empty())
+    throw std::runtime_error(path + ": not written: tensor '" + bad + "' holds NaN or Inf values");
+}
+
+}  // namespace
+
+std::string first_non_finite(const nn::NamedTensors& tensors) {
+  for (const auto& [name, t] : tensors)
+    if (t.defined() && !is_finite_tensor(t)) return name;
+  return "";
+}
+
 void save_model_checkpoint(const std::string& path, const nn::NamedTensors& model, const Metadata& meta) {
+  require_finite(path, model);
   nn::write_safetensors(path, model, meta);
 }
 
 void save_training_state(const std::string& path, const TrainingState& state) {
   nn::NamedTensors all;
+  for (const auto& [k, t] : state.model) all.emplace_back("model/" + k, t);
   for (const auto& [k, t] : state.optimizer) all.emplace_back("optim/" + k, t);
   for (const auto& [k, t] : state.ema) all.emplace_back("ema/" + k, t);
+  require_finite(path, all);
   nn::write_safetensors(path, all, state.meta);
 }
 
@@ -23,7 +57,8 @@ TrainingState load_training_state(const std::string& path) {
   TrainingState s;
   s.meta = f.metadata;
   for (auto& [k, t] : f.tensors) {
-    if (k.rfind("optim/", 0) == 0) s.optimizer.emplace_back(k.substr(6), t);
+    if (k.rfind("model/", 0) == 0) s.model.emplace_back(k.substr(6), t);
+    else if (k.rfind("optim/", 0) == 0) s.optimizer.emplace_back(k.substr(6), t);
     else if (k.rfind("ema/", 0) == 0) s.ema.emplace_back(k.substr(4), t);
     else throw std::runtime_error(path + ": unexpected tensor '" + k + "' in a training-state file");
   }

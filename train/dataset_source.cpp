@@ -9,6 +9,7 @@
 #include "train/batch_source.h"
 #include "train/oracle_targets.h"
 #include "train/trainer.h"
+#include "util/threads.h"
 
 namespace auxft::train {
 namespace {
@@ -57,7 +58,7 @@ std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const st
   lo.shuffle = training;
   lo.drop_last = false;
   lo.seed = opt.seed;
-  lo.workers = static_cast<int>(opt.workers);
+  lo.workers = util::checked_thread_count(opt.workers, "train: workers");  // not a silent narrowing
   lo.augment.enabled = training && opt.augment;
   data::OracleFn oracle;
   if (opt.distill) oracle = make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);

@@ -4,6 +4,7 @@
 #include <stdexcept>
 
 #include "core/kernels/parallel.h"
+#include "util/parse.h"
 
 namespace auxft::train {
 
@@ -51,7 +52,11 @@ void Optimizer::load_state(const std::vector<std::pair<std::string, Tensor>>& st
     bool ok = false;
     if (dot1 != std::string::npos && dot2 != std::string::npos) {
       const std::string gname = k.substr(0, dot1);
-      const size_t idx = std::stoul(k.substr(dot1 + 1, dot2 - dot1 - 1));
+      size_t idx = SIZE_MAX;  // "adam.x.m": not an index, so it matches no parameter (the error below)
+      try {
+        idx = static_cast<size_t>(util::parse_uint64(k.substr(dot1 + 1, dot2 - dot1 - 1), "optimizer state"));
+      } catch (const std::exception&) {
+      }
       for (const ParamGroup& g : groups_)
         if (g.name == gname && idx < g.params.size() && g.params[idx].shape() == t.shape()) ok = true;
     }

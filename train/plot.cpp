@@ -9,6 +9,7 @@
 #include <stdexcept>
 
 #include "train/run_dir.h"
+#include "util/atomic_file.h"
 
 namespace auxft::train {
 
@@ -45,9 +46,11 @@ void plot_results(const std::string& png_path, const std::vector<std::string>& c
       cv::line(img, to_px(xs[i - 1], ys[i - 1]), to_px(xs[i], ys[i]), {200, 100, 30}, 2, cv::LINE_AA);
     for (size_t i = 0; i < xs.size(); ++i) cv::circle(img, to_px(xs[i], ys[i]), 3, {200, 100, 30}, -1, cv::LINE_AA);
   }
-  const std::string tmp = png_path + ".tmp.png";
-  if (!cv::imwrite(tmp, img)) throw std::runtime_error("cannot write " + tmp);
-  std::filesystem::rename(tmp, png_path);
+  // Encoded in memory, so the temp file has the standard "<path>.tmp.<pid>"
+  // name that remove_stale_temp_files recognises after a kill.
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", img, png)) throw std::runtime_error("cannot encode " + png_path);
+  util::write_file_atomic(png_path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
 }
 
 }  // namespace auxft::train

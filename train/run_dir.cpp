@@ -18,18 +18,6 @@ fs::path increment_run_dir(const fs::path& base, bool exist_ok) {
   throw std::runtime_error("run dir: no free name after " + base.string());
 }
 
-void write_file_atomic(const fs::path& path, const std::string& text) {
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw std::runtime_error("cannot write " + tmp.string());
-    f << text;
-    f.flush();
-    if (!f) throw std::runtime_error("write failed: " + tmp.string());
-  }
-  fs::rename(tmp, path);
-}
 
 std::string format_g6(double v) {
   char buf[64];

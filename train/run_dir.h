@@ -10,14 +10,16 @@
 #include <string>
 #include <vector>
 
+#include "util/atomic_file.h"
+
 namespace auxft::train {
 
 // "runs/train/exp" -> itself if absent (or exist_ok), else the first free
 // "runs/train/exp2", "exp3", ...
 std::filesystem::path increment_run_dir(const std::filesystem::path& base, bool exist_ok);
 
-// Writes `text` to `path` through `path.tmp` + rename.
-void write_file_atomic(const std::filesystem::path& path, const std::string& text);
+// Writes through a temp file + rename (util/atomic_file.h); throws on failure.
+using util::write_file_atomic;
 
 class ResultsCsv {
  public:

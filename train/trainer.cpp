@@ -25,6 +25,7 @@
 #include "train/plot.h"
 #include "train/run_dir.h"
 #include "train/schedule.h"
+#include "util/atomic_file.h"
 
 namespace auxft::train {
 
@@ -118,7 +119,7 @@ struct RunningMean {
   double value() const { return n ? sum / static_cast<double>(n) : 0.0; }
 };
 
-void write_args_yaml(const fs::path& path, const TrainOptions& o) {
+std::string args_yaml_text(const TrainOptions& o) {
   YAML::Emitter e;
   e << YAML::BeginMap;
   e << YAML::Key << "task" << YAML::Value << "detect" << YAML::Key << "mode" << YAML::Value << "train";
@@ -137,8 +138,128 @@ void write_args_yaml(const fs::path& path, const TrainOptions& o) {
   e << YAML::Key << "val_period" << YAML::Value << o.val_period;
   e << YAML::Key << "max_batches" << YAML::Value << o.max_batches << YAML::Key << "save_dir" << YAML::Value << o.out;
   e << YAML::EndMap;
-  write_file_atomic(path, std::string(e.c_str()) + "\n");
+  return std::string(e.c_str()) + "\n";
 }
+
+// The options args.yaml records, by CLI name (without "--") and args.yaml key.
+struct ArgKey {
+  const char* cli;
+  const char* yaml;
+  bool is_path;
+};
+const ArgKey kArgKeys[] = {
+    {"data", "data", true}, {"oracle-cache", "oracle_cache", true}, {"weights", "weights", true},
+    {"model", "model", false}, {"translator", "translator", false}, {"resample", "resample", false},
+    {"no-distill", "distill", false}, {"colmap", "colmap", false}, {"imgsz", "imgsz", false},
+    {"epochs", "epochs", false}, {"batch", "batch", false}, {"workers", "workers", false},
+    {"optimizer", "optimizer", false}, {"lr", "lr0", false}, {"weight-decay", "weight_decay", false},
+    {"decay-norm-and-bias", "decay_norm_and_bias", false}, {"warmup-iters", "warmup_iters", false},
+    {"ema", "ema", false}, {"grad-clip", "grad_clip", false}, {"val-iou", "val_iou", false},
+    {"seed", "seed", false}, {"no-augment", "augment", false}, {"val-period", "val_period", false},
+    {"max-batches", "max_batches", false}};
+
+bool is_explicit(const TrainOptions& o, const std::string& cli) {
+  return !o.explicit_options || o.explicit_options->count(cli) > 0;
+}
+
+// Two args.yaml values; paths also match when they name the same file.
+bool same_arg(const std::string& a, const std::string& b, bool is_path) {
+  if (a == b) return true;
+  if (!is_path || a.empty() || b.empty()) return false;
+  std::error_code ec;
+  return fs::equivalent(a, b, ec) && !ec;
+}
+
+std::string shown(const std::string& v) { return v.empty() ? "''" : v; }
+
+// The run's options from its args.yaml, over `base` (keys an older args.yaml lacks keep base's value).
+TrainOptions options_from_args(const YAML::Node& y, const std::string& file, TrainOptions base) {
+  try {
+    auto get = [&](const char* key, auto& dst) {
+      if (y[key]) dst = y[key].as<std::remove_reference_t<decltype(dst)>>();
+    };
+    get("data", base.data);
+    get("oracle_cache", base.oracle_cache);
+    get("weights", base.weights);
+    std::string model;
+    get("model", model);
+    if (!model.empty()) {
+      if (model.rfind("yolov8", 0) != 0 || model.size() != 7)
+        throw std::runtime_error("model '" + model + "' is not yolov8n/s/m/l/x");
+      base.model_scale = model.substr(6);
+    }
+    get("translator", base.translator);
+    get("resample", base.resample);
+    get("distill", base.distill);
+    get("colmap", base.colmap);
+    get("imgsz", base.imgsz);
+    get("epochs", base.epochs);
+    get("batch", base.batch);
+    get("workers", base.workers);
+    get("optimizer", base.optimizer);
+    get("lr0", base.lr);
+    get("weight_decay", base.weight_decay);
+    get("decay_norm_and_bias", base.decay_norm_and_bias);
+    get("warmup_iters", base.warmup_iters);
+    get("ema", base.ema);
+    get("grad_clip", base.grad_clip);
+    get("val_iou", base.val_iou);
+    get("seed", base.seed);
+    get("augment", base.augment);
+    get("val_period", base.val_period);
+    get("max_batches", base.max_batches);
+  } catch (const std::exception& e) {
+    throw std::runtime_error(file + ": " + e.what());
+  }
+  return base;
+}
+
+// Bad values the CLI also refuses; API callers get the same check.
+void check_numeric_options(const TrainOptions& o) {
+  auto need = [](bool ok, const char* option, const char* want, double v) {
+    if (!ok) throw std::invalid_argument("train: " + std::string(option) + " must be " + want + ", got " + g17(v));
+  };
+  need(std::isfinite(o.lr) && o.lr > 0, "--lr", "a finite number > 0", o.lr);
+  need(std::isfinite(o.weight_decay) && o.weight_decay >= 0, "--weight-decay", "a finite number >= 0", o.weight_decay);
+  need(std::isfinite(o.grad_clip) && o.grad_clip >= 0, "--grad-clip", "a finite number >= 0", o.grad_clip);
+  need(std::isfinite(o.val_iou) && o.val_iou >= 0 && o.val_iou <= 1, "--val-iou", "in [0, 1]", o.val_iou);
+}
+
+}  // namespace
+
+void write_args_yaml(const std::string& path, const TrainOptions& o) { write_file_atomic(path, args_yaml_text(o)); }
+
+TrainOptions resume_options(const TrainOptions& given) {
+  const std::string file = (fs::path(given.out) / "args.yaml").string();
+  if (!fs::exists(file))
+    throw std::runtime_error("train --resume: " + file + " missing: " + given.out +
+                             " is not a run directory, or its run stopped before saving anything (start it again "
+                             "without --resume)");
+  YAML::Node saved;
+  try {
+    saved = YAML::LoadFile(file);
+  } catch (const YAML::Exception& e) {
+    throw std::runtime_error(file + ": " + e.what());
+  }
+  const YAML::Node now = YAML::Load(args_yaml_text(given));
+  std::string diffs;
+  for (const ArgKey& k : kArgKeys) {
+    if (!is_explicit(given, k.cli) || kResumeMayChange.count(k.cli) || !saved[k.yaml]) continue;
+    const std::string was = saved[k.yaml].Scalar(), is = now[k.yaml].Scalar();
+    if (!same_arg(was, is, k.is_path))
+      diffs += "\n  --" + std::string(k.cli) + ": the run has " + k.yaml + " " + shown(was) + ", now " + shown(is);
+  }
+  if (!diffs.empty())
+    throw std::runtime_error("train --resume: " + given.out + " continues with the options of " + file +
+                             ", but these differ:" + diffs +
+                             "\nOnly --workers may change on resume; to change the others start a new run (e.g. "
+                             "--weights <run>/weights/last.safetensors).");
+  TrainOptions r = options_from_args(saved, file, given);
+  if (is_explicit(given, "workers")) r.workers = given.workers;
+  return r;
+}
+
+namespace {
 
 class Run {
  public:
@@ -148,7 +269,20 @@ class Run {
  private:
   void build_model();
   Metadata model_metadata(int64_t epoch) const;
-  void save(const fs::path& model_path, int64_t epoch, bool with_state);
+  fs::path weights_file(const char* name) const { return dir_ / "weights" / name; }
+  void write_model_file(const fs::path& path, int64_t epoch);
+  TrainingState make_state(int64_t epoch) const;
+  void save_checkpoint(int64_t epoch, bool improved);
+  std::string first_non_finite_state() const;
+  void require_finite_state(int64_t epoch) const;
+  std::string kept_checkpoint() const;
+  std::string save_on_nan_stop();
+  void remove_stale_temp_files() const;
+  void load_model(const nn::NamedTensors& tensors, const std::string& source);
+  void load_model_from_last(int64_t state_epoch);
+  bool repair_last(int64_t epoch);
+  bool repair_best(int64_t epoch);
+  void ensure_best_exists();
   void resume();
   void train_epoch(int64_t epoch, EpochSummary& s);
   void validate(EpochSummary& s);
@@ -164,13 +298,15 @@ class Run {
   std::unique_ptr<BatchSource> train_src_, val_src_;
   DetectionLossConfig loss_cfg_;
   int64_t start_epoch_ = 0, step_ = 0;
+  int64_t saved_epoch_ = 0;  // the epoch of the checkpoint on disk (0: none yet)
   double best_fitness_ = -1;
+  int64_t best_epoch_ = 0;   // the epoch best.safetensors holds (0: none yet, -1: unknown, an older state)
   std::array<int64_t, 2> grid_{0, 0};
 };
 
 void Run::build_model() {
   nn::YoloV8Options yo;
-  yo.scale = opt_.model_scale.at(0);
+  yo.scale = opt_.model_scale.size() == 1 ? opt_.model_scale[0] : throw std::invalid_argument("train: model scale '" + opt_.model_scale + "': expected n, s, m, l or x");
   yo.nc = static_cast<int64_t>(yaml_.names.size());
   yo.seed = opt_.seed;
   model_.yolo = std::make_shared<nn::YoloV8>(yo);
@@ -212,47 +348,170 @@ Metadata Run::model_metadata(int64_t epoch) const {
   return m;
 }
 
-void Run::save(const fs::path& model_path, int64_t epoch, bool with_state) {
-  save_model_checkpoint(model_path.string(), model_.state_dict(), model_metadata(epoch));
-  if (!with_state) return;
+void Run::write_model_file(const fs::path& path, int64_t epoch) {
+  save_model_checkpoint(path.string(), model_.state_dict(), model_metadata(epoch));
+}
+
+TrainingState Run::make_state(int64_t epoch) const {
   TrainingState st;
+  st.model = model_.state_dict();
   st.optimizer = optim_->state();
   if (blend_ema_) st.ema = blend_ema_->shadow();
   if (model_ema_) st.ema = model_ema_->shadow();
+  st.meta["format"] = "auxft-train-state-2";
   st.meta["epoch"] = std::to_string(epoch);
   st.meta["step"] = std::to_string(step_);
   st.meta["best_fitness"] = g17(best_fitness_);
+  st.meta["best_epoch"] = std::to_string(best_epoch_);
   st.meta["ema_updates"] = std::to_string(model_ema_ ? model_ema_->updates() : 0);
   st.meta["epochs"] = std::to_string(opt_.epochs);
-  save_training_state((dir_ / "weights" / "last_state.safetensors").string(), st);
+  return st;
 }
 
-void Run::resume() {
-  const fs::path last = dir_ / "weights" / "last.safetensors", state = dir_ / "weights" / "last_state.safetensors";
-  if (!fs::exists(last) || !fs::exists(state))
-    throw std::runtime_error("train --resume: " + last.string() + " or " + state.string() +
-                             " missing (finish at least one epoch before resuming)");
-  nn::SafetensorsFile mf = nn::read_safetensors(last.string());
-  TrainingState st = load_training_state(state.string());
-  const int64_t e_model = meta_int(mf.metadata, "epoch", last.string());
-  const int64_t e_state = meta_int(st.meta, "epoch", state.string());
-  if (e_model != e_state)
-    throw std::runtime_error("train --resume: " + last.string() + " is from epoch " + std::to_string(e_model) +
-                             " but " + state.string() + " from epoch " + std::to_string(e_state) +
-                             " (interrupted while saving?)");
-  if (e_model >= opt_.epochs)
-    throw std::runtime_error(last.string() + " training to " + std::to_string(opt_.epochs) +
-                             " epochs is finished, nothing to resume");
-  // Model tensors, by prefix.
-  nn::NamedTensors yolo_t, tr_t, cm_t;
-  for (auto& [k, t] : mf.tensors) {
+// last_state first: it is the resume unit and holds the model, so a crash
+// after it leaves a last.safetensors that resume re-writes from it; a crash
+// before it leaves the previous, complete checkpoint.
+void Run::save_checkpoint(int64_t epoch, bool improved) {
+  save_training_state(weights_file("last_state.safetensors").string(), make_state(epoch));
+  saved_epoch_ = epoch;
+  write_model_file(weights_file("last.safetensors"), epoch);
+  if (improved) write_model_file(weights_file("best.safetensors"), epoch);
+}
+
+std::string Run::first_non_finite_state() const {
+  std::string bad = first_non_finite(model_.state_dict());
+  if (bad.empty()) bad = first_non_finite(optim_->state());
+  if (bad.empty() && blend_ema_) bad = first_non_finite(blend_ema_->shadow());
+  if (bad.empty() && model_ema_) bad = first_non_finite(model_ema_->shadow());
+  return bad;
+}
+
+void Run::require_finite_state(int64_t epoch) const {
+  const std::string bad = first_non_finite_state();
+  if (!bad.empty())
+    throw std::runtime_error("train: '" + bad + "' holds NaN or Inf after epoch " + std::to_string(epoch + 1) +
+                             "; stopped, " + kept_checkpoint());
+}
+
+std::string Run::kept_checkpoint() const {
+  if (saved_epoch_ == 0) return "nothing saved (no epoch completed)";
+  return "kept " + weights_file("last.safetensors").string() + " from epoch " + std::to_string(saved_epoch_) +
+         " (the last good weights; --resume continues from there)";
+}
+
+// A NaN stop never touches the checkpoint of a completed epoch. In the first
+// epoch there is none: the weights from before the failing step (if finite)
+// go to last.safetensors for inspection, with no state (nothing to resume).
+std::string Run::save_on_nan_stop() {
+  if (saved_epoch_ > 0) return kept_checkpoint();
+  const std::string bad = first_non_finite(model_.state_dict());
+  if (!bad.empty()) return "nothing saved ('" + bad + "' holds NaN or Inf, no epoch completed)";
+  const fs::path last = weights_file("last.safetensors");
+  write_model_file(last, 0);
+  return "the weights from before this step saved to " + last.string() +
+         " (epoch 0; no epoch completed, nothing to resume)";
+}
+
+void Run::remove_stale_temp_files() const {
+  const int n = util::remove_stale_temp_files(dir_) + util::remove_stale_temp_files(dir_ / "weights");
+  if (n > 0)
+    std::fprintf(stderr, "train: removed %d temporary file(s) left by an interrupted run in %s\n", n,
+                 dir_.string().c_str());
+}
+
+void Run::load_model(const nn::NamedTensors& tensors, const std::string& source) {
+  nn::NamedTensors yolo_t, tr_t, cm_t;  // by prefix
+  for (auto& [k, t] : tensors) {
     if (k.rfind("model.", 0) == 0) yolo_t.emplace_back(k, t);
     else if (k.rfind("colmap.", 0) == 0) cm_t.emplace_back(k.substr(7), t);
     else tr_t.emplace_back(k, t);
   }
-  model_.yolo->load_state_dict(yolo_t, nn::LoadMode::strict, last.string());
-  if (model_.translator) model_.translator->load_state_dict(tr_t, nn::LoadMode::strict, last.string());
-  if (model_.colmap) model_.colmap->load_state_dict(cm_t, nn::LoadMode::strict, last.string());
+  model_.yolo->load_state_dict(yolo_t, nn::LoadMode::strict, source);
+  if (model_.translator) model_.translator->load_state_dict(tr_t, nn::LoadMode::strict, source);
+  if (model_.colmap) model_.colmap->load_state_dict(cm_t, nn::LoadMode::strict, source);
+}
+
+// States of older runs hold no model: it comes from last.safetensors, which must be of the same epoch.
+void Run::load_model_from_last(int64_t state_epoch) {
+  const fs::path last = weights_file("last.safetensors"), state = weights_file("last_state.safetensors");
+  if (!fs::exists(last))
+    throw std::runtime_error("train --resume: " + last.string() + " missing (" + state.string() +
+                             " of an older run holds no model)");
+  nn::SafetensorsFile mf = nn::read_safetensors(last.string());
+  const int64_t e_model = meta_int(mf.metadata, "epoch", last.string());
+  if (e_model != state_epoch)
+    throw std::runtime_error("train --resume: " + last.string() + " is from epoch " + std::to_string(e_model) +
+                             " but " + state.string() + " from epoch " + std::to_string(state_epoch) +
+                             " (interrupted while saving?)");
+  load_model(mf.tensors, last.string());
+}
+
+// The "epoch" of a model file; -1 when missing, -2 when unreadable.
+int64_t model_file_epoch(const fs::path& path) {
+  if (!fs::exists(path)) return -1;
+  try {
+    return meta_int(nn::read_safetensors(path.string()).metadata, "epoch", path.string());
+  } catch (const std::exception&) {
+    return -2;
+  }
+}
+
+std::string file_condition(int64_t file_epoch) {
+  return file_epoch == -1 ? "missing" : file_epoch == -2 ? "unreadable" : "from epoch " + std::to_string(file_epoch);
+}
+
+// After a crash between the two writes: last.safetensors is derived from the state.
+bool Run::repair_last(int64_t epoch) {
+  const fs::path last = weights_file("last.safetensors");
+  const int64_t file_epoch = model_file_epoch(last);
+  if (file_epoch == epoch) return false;
+  write_model_file(last, epoch);
+  std::fprintf(stderr, "train: %s was %s; re-written from last_state.safetensors (epoch %lld)\n",
+               last.string().c_str(), file_condition(file_epoch).c_str(), static_cast<long long>(epoch));
+  return true;
+}
+
+// best.safetensors must hold the state's best epoch: re-written from the state
+// when that is the state's own epoch (a crash before its rename), else the
+// next validated epoch writes it.
+bool Run::repair_best(int64_t epoch) {
+  const fs::path best = weights_file("best.safetensors");
+  const int64_t file_epoch = model_file_epoch(best);
+  if (best_epoch_ == 0 || file_epoch == best_epoch_ || (best_epoch_ == -1 && file_epoch >= 0)) return false;
+  if (best_epoch_ == epoch) {
+    write_model_file(best, epoch);
+    std::fprintf(stderr, "train: %s was %s; re-written from last_state.safetensors (epoch %lld, the best)\n",
+                 best.string().c_str(), file_condition(file_epoch).c_str(), static_cast<long long>(epoch));
+    return true;
+  }
+  const std::string which =
+      best_epoch_ > 0 ? "the best was epoch " + std::to_string(best_epoch_) : "an older state: no best epoch recorded";
+  std::fprintf(stderr, "train: %s is %s (%s); the next validated epoch writes it\n", best.string().c_str(),
+               file_condition(file_epoch).c_str(), which.c_str());
+  best_fitness_ = -1;
+  best_epoch_ = 0;
+  return true;
+}
+
+// As ultralytics, a finished run always has a best file.
+void Run::ensure_best_exists() {
+  const fs::path best = weights_file("best.safetensors");
+  if (fs::exists(best)) return;
+  write_model_file(best, opt_.epochs);
+  std::fprintf(stderr, "train: no best.safetensors; wrote the final model (epoch %lld) as %s\n",
+               static_cast<long long>(opt_.epochs), best.string().c_str());
+}
+
+void Run::resume() {
+  const fs::path state = weights_file("last_state.safetensors");
+  if (!fs::exists(state))
+    throw std::runtime_error("train --resume: " + state.string() +
+                             " missing (finish at least one epoch before resuming; a run stopped in its first "
+                             "epoch starts again without --resume)");
+  TrainingState st = load_training_state(state.string());
+  const int64_t epoch = meta_int(st.meta, "epoch", state.string());
+  if (!st.model.empty()) load_model(st.model, state.string());
+  else load_model_from_last(epoch);
   // Optimizer slots come back in the parameters' dtype.
   std::vector<std::pair<std::string, Tensor>> slots;
   for (auto& [k, t] : st.optimizer) slots.emplace_back(k, k == "steps" ? t : t.to(DType::f32));
@@ -270,9 +529,21 @@ void Run::resume() {
     restore_shadow(model_ema_->shadow());
     model_ema_->set_updates(meta_int(st.meta, "ema_updates", state.string()));
   }
-  start_epoch_ = e_model;
+  start_epoch_ = saved_epoch_ = epoch;
   step_ = meta_int(st.meta, "step", state.string());
   best_fitness_ = meta_double(st.meta, "best_fitness", state.string());
+  best_epoch_ = st.meta.count("best_epoch") ? meta_int(st.meta, "best_epoch", state.string()) : -1;
+  bool repaired = !st.model.empty() && repair_last(epoch);
+  repaired = repair_best(epoch) || repaired;
+  if (epoch >= opt_.epochs) {
+    // A run killed while saving its last epoch is finished once its files are repaired.
+    if (!repaired)
+      throw std::runtime_error(weights_file("last.safetensors").string() + " training to " +
+                               std::to_string(opt_.epochs) + " epochs is finished, nothing to resume");
+    std::fprintf(stderr, "train: %s: training to %lld epochs is finished; its files are complete again\n",
+                 dir_.string().c_str(), static_cast<long long>(opt_.epochs));
+    return;
+  }
   std::fprintf(stderr, "train: resuming %s from epoch %lld (step %lld)\n", dir_.string().c_str(),
                static_cast<long long>(start_epoch_ + 1), static_cast<long long>(step_));
 }
@@ -313,14 +584,13 @@ void Run::train_epoch(int64_t epoch, EpochSummary& s) {
     if (!std::isfinite(value)) {
       // The weights are still those before this step; restore the buffers too.
       for (size_t i = 0; i < buffers.size(); ++i) buffers[i].second.copy_(buffers_before[i]);
-      const fs::path nan_ckpt = dir_ / "weights" / "last.safetensors";
-      save(nan_ckpt, epoch, true);
       bar.finish();
+      const std::string saved = save_on_nan_stop();
       throw std::runtime_error("train: loss is " + std::string(std::isnan(value) ? "NaN" : "Inf") + " at epoch " +
                                std::to_string(epoch + 1) + ", iteration " + std::to_string(it + 1) +
                                " (box " + std::to_string(det.box) + ", cls " + std::to_string(det.cls) + ", dfl " +
                                std::to_string(det.dfl) + ", distill " + std::to_string(distill_value) +
-                               "); stopped, last good weights saved to " + nan_ckpt.string());
+                               "); stopped, " + saved);
     }
     loss.backward();
     if (opt_.grad_clip > 0) clip_grad_norm(params, opt_.grad_clip);
@@ -329,6 +599,7 @@ void Run::train_epoch(int64_t epoch, EpochSummary& s) {
     ++step_;
     if (blend_ema_) blend_ema_->update(model_.yolo->state_dict(), step_);
     if (model_ema_) model_ema_->update(model_.yolo->state_dict());
+    if (opt_.after_step) opt_.after_step(epoch, it, params);
     box.add(det.box);
     cls.add(det.cls);
     dfl.add(det.dfl);
@@ -412,6 +683,8 @@ void Run::validate(EpochSummary& s) {
 }
 
 TrainResult Run::go() {
+  if (opt_.resume) opt_ = resume_options(opt_);
+  check_numeric_options(opt_);
   yaml_ = data::DataYaml::load(opt_.data);
   if (yaml_.names.empty()) throw std::runtime_error(opt_.data + ": no class names");
   if (opt_.distill && opt_.oracle_cache.empty())
@@ -419,6 +692,7 @@ TrainResult Run::go() {
   dir_ = opt_.resume ? fs::path(opt_.out) : increment_run_dir(opt_.out, opt_.exist_ok);
   opt_.out = dir_.string();
   fs::create_directories(dir_ / "weights");
+  remove_stale_temp_files();
   build_model();
   train_src_ = make_batch_source(opt_, "train", true);
   val_src_ = make_batch_source(opt_, yaml_.has_split("val") ? "val" : "train", false);
@@ -434,7 +708,7 @@ TrainResult Run::go() {
     csv.load_existing();
     csv.truncate_after_epoch(static_cast<double>(start_epoch_));
   } else {
-    write_args_yaml(dir_ / "args.yaml", opt_);
+    write_args_yaml((dir_ / "args.yaml").string(), opt_);
   }
   std::fprintf(stderr, "train: %s, %lld parameters; %lld train images, %lld batches/epoch; logging to %s\n",
                model_.yolo->arch().c_str(), static_cast<long long>(model_.yolo->num_parameters()),
@@ -449,6 +723,7 @@ TrainResult Run::go() {
     EpochSummary s;
     s.epoch = epoch + 1;
     train_epoch(epoch, s);
+    require_finite_state(epoch);  // a finite loss does not make the last step's weights finite
     const bool validated = (epoch + 1) % std::max<int64_t>(opt_.val_period, 1) == 0 || epoch + 1 == opt_.epochs;
     if (validated) {
       validate(s);
@@ -465,11 +740,14 @@ TrainResult Run::go() {
                 g[2].lr});
     plot_results((dir_ / "results.png").string(), csv.columns(), csv.rows());
     const bool improved = validated && s.fitness > best_fitness_;
-    if (improved) best_fitness_ = s.fitness;
-    save(dir_ / "weights" / "last.safetensors", epoch + 1, true);
-    if (improved) save(dir_ / "weights" / "best.safetensors", epoch + 1, false);
+    if (improved) {
+      best_fitness_ = s.fitness;
+      best_epoch_ = epoch + 1;
+    }
+    save_checkpoint(epoch + 1, improved);
     result.epochs.push_back(s);
   }
+  ensure_best_exists();
   std::fprintf(stderr, "train: %lld epochs done; results saved to %s (results.csv, results.png, weights/)\n",
                static_cast<long long>(opt_.epochs - start_epoch_), dir_.string().c_str());
   return result;

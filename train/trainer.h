@@ -8,13 +8,17 @@
 // then backward, gradient clipping (max norm 10), Adam(0.937, 0.999) with
 // warmup + cosine lr and weight decay scaled with lr, and the reference's
 // 0.6/0.4 blend EMA every 10 steps (or ultralytics' ModelEMA, or none).
-// Resume continues bit for bit from the last completed epoch; a NaN or Inf
-// loss stops training with the last good weights saved.
+// Resume continues bit for bit from the last completed epoch with the run's
+// own options (args.yaml); a NaN or Inf loss (or non-finite weights) stops
+// training and keeps the last good checkpoint: nothing non-finite is ever
+// written (docs/train.md, "Checkpoints and resume").
 #pragma once
 
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -51,9 +55,28 @@ struct TrainOptions {
   int64_t max_batches = 0;         // > 0: cap the batches per epoch (smoke runs)
   int64_t val_period = 1;          // validate every k epochs (and always after the last)
   bool augment = true;             // flip + HSV (oracle-consistent)
-  // Test hook: a value added to the loss at (epoch, iteration), e.g. NaN.
+  // The options set explicitly, by their CLI names without "--" ("imgsz",
+  // "oracle-cache", "no-distill", ...). With --resume, an explicit option that
+  // differs from the run's args.yaml is an error; the others come from
+  // args.yaml. Unset (API callers): every option counts as explicit.
+  std::optional<std::set<std::string>> explicit_options;
+  // Test hooks: a value added to the loss at (epoch, iteration), e.g. NaN;
+  // a call after each optimizer step with the parameters (e.g. to poison one).
   std::function<double(int64_t epoch, int64_t iter)> loss_injection;
+  std::function<void(int64_t epoch, int64_t iter, const std::vector<Tensor>& params)> after_step;
 };
+
+// The options that --resume may change (the others are fixed at the start;
+// epochs too, as ultralytics: the lr schedule depends on it).
+inline const std::set<std::string> kResumeMayChange = {"workers"};
+
+// args.yaml: the run's resolved options (ultralytics keys: lr0, model yolov8n, save_dir, ...).
+void write_args_yaml(const std::string& path, const TrainOptions& o);
+// The options to resume the run in given.out with: its args.yaml, with
+// given's out, resume, hooks and the options of kResumeMayChange that were
+// given. Throws std::runtime_error naming every explicit option that differs
+// (the option, the run's value and the new one), or when args.yaml is missing.
+TrainOptions resume_options(const TrainOptions& given);
 
 struct EpochSummary {
   int64_t epoch = 0;  // 1-based
@@ -69,8 +92,10 @@ struct TrainResult {
   std::string last, best;
 };
 
-// Runs the whole training. Throws std::runtime_error with a clear message on
-// bad input (missing files, stale or missing oracle entries, NaN loss).
+// Runs the whole training. Throws std::invalid_argument on a bad option
+// (e.g. a non-finite or non-positive lr), std::runtime_error with a clear
+// message on bad input (missing files, stale or missing oracle entries, NaN
+// loss, a resume with changed options).
 TrainResult train(const TrainOptions& opt);
 
 }  // namespace auxft::train

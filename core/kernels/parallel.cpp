@@ -2,10 +2,14 @@
 
 #include <Eigen/Core>
 
+#include "util/threads.h"
+
 namespace auxft {
 
 void set_num_threads(int n) {
-  if (n < 1) n = 1;
+  // libgomp crashes (SIGSEGV) when asked for ~100000 threads; any library
+  // caller gets at most util::kMaxThreads.
+  n = util::clamp_thread_count(n);
   omp_set_num_threads(n);
   Eigen::setNbThreads(n);
 }

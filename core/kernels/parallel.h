@@ -12,7 +12,7 @@
 namespace auxft {
 
 inline int num_threads() { return omp_get_max_threads(); }
-void set_num_threads(int n);  // also bounds Eigen's GEMM threads
+void set_num_threads(int n);  // n clamped to [1, util::kMaxThreads]; also bounds Eigen's GEMM threads
 
 // Calls f(begin, end) over [0, n) split in contiguous blocks, one per thread.
 // Runs inline when n * cost_per_item is below ~64k element-ops, or when

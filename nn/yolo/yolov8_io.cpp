@@ -4,6 +4,8 @@
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 
+#include "util/parse.h"
+
 namespace auxft::nn {
 
 YoloV8Options infer_yolov8_options(const SafetensorsFile& f, const std::string& path) {
@@ -24,6 +26,8 @@ YoloV8Options infer_yolov8_options(const SafetensorsFile& f, const std::string& 
     } catch (const std::exception&) {
       throw std::runtime_error(path + ": auxft.nc '" + it->second + "' is not a number");
     }
+    // Bounded before the Detect head is sized from it (10000: export/checkpoint_model.h's kMaxClasses).
+    if (o.nc > 10000) throw std::runtime_error(path + ": auxft.nc '" + it->second + "' is above 10000 classes");
     have_nc = o.nc > 0;
   }
   if (!have_scale) {
@@ -47,6 +51,9 @@ YoloV8Options infer_yolov8_options(const SafetensorsFile& f, const std::string& 
   return o;
 }
 
+// The largest class id an auxft.names object may use (far above any real class count).
+constexpr int64_t kMaxNamesId = 999999;
+
 std::vector<std::string> parse_names_json(const std::string& text) {
   const nlohmann::json j = nlohmann::json::parse(text, nullptr, false);
   std::vector<std::string> names;
@@ -54,7 +61,8 @@ std::vector<std::string> parse_names_json(const std::string& text) {
     for (const auto& v : j) names.push_back(v.is_string() ? v.get<std::string>() : v.dump());
   } else if (j.is_object()) {
     for (auto it = j.begin(); it != j.end(); ++it) {
-      const auto id = static_cast<size_t>(std::stoul(it.key()));
+      // Bounded: {"99999999999": "x"} would otherwise resize the list to 10^11 names.
+      const auto id = static_cast<size_t>(util::parse_int64_in(it.key(), 0, kMaxNamesId, "auxft.names: class id"));
       if (id >= names.size()) names.resize(id + 1);
       names[id] = it.value().is_string() ? it.value().get<std::string>() : it.value().dump();
     }

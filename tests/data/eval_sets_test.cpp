@@ -109,6 +109,27 @@ TEST(EvalSets, UnknownImageInAnEpisodeIsAnErrorNamingIt) {
   }
 }
 
+// `auxft eval fewshot` on a POD root whose data.yaml maps a fine id outside
+// the fine classes: rejected when the set is opened, naming the data.yaml and
+// the entry (it used to reach idmap_vector() and write out of bounds).
+TEST(EvalSets, BadIdmapInTheRootDataYamlIsAnErrorNamingIt) {
+  const auto root = fresh_dir();
+  write_text(root / "class_to_images.json", R"({"f0": ["f0_0"]})");
+  yolo_folder(root / "train", {{"f0_0.jpg", 0}});
+  yolo_folder(root / "val_crop", {{"q.jpg", 0}});
+  for (const char* bad : {"-7: 0", "2147483647: 0"}) {
+    write_text(root / "data.yaml", std::string("coarse_names: [c0, c1]\nfine_names: [f0, f1]\nidmap: {0: 1, ") + bad + "}\n");
+    try {
+      const EvalSet s = EvalSet::open({EvalSetKind::kPOD, root.string(), "", 1, 3, kQuiet});
+      ADD_FAILURE() << "accepted idmap entry " << bad;
+    } catch (const DataError& e) {
+      const std::string msg = e.what();
+      const std::string entry = std::string(bad).replace(std::string(bad).find(':'), 1, " ->");
+      EXPECT_NE(msg.find((root / "data.yaml").string() + ":3: idmap " + entry), std::string::npos) << msg;
+    }
+  }
+}
+
 // POD: random.seed(e), then per class (file order) random.sample(list, S).
 TEST(EvalSets, PodEpisodesReproduceTheReferenceSampling) {
   const auto root = fresh_dir();

@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "data/yolo_dataset.h"
-#include "data_test_util.h"
+#include "openimages_test_util.h"
 
 namespace auxft::data {
 namespace {
@@ -16,40 +16,10 @@ using testing::truncate_file;
 using testing::write_image;
 using testing::write_text;
 
-const char* kHeader = "ImageID,Source,LabelName,Confidence,XMin,XMax,YMin,YMax,IsOccluded,IsTruncated,IsGroupOf,IsDepiction,IsInside\n";
-
-// Mug (/m/mug) and Coffee cup (/m/cup) -> mug (3); Tennis ball -> ball (11);
-// Person is not in the remap table.
-void write_descriptions(const fs::path& src) {
-  write_text(src / "oidv6-class-descriptions.csv",
-             "LabelName,DisplayName\n/m/mug,Mug\n/m/cup,Coffee cup\n/m/tb,Tennis ball\n/m/p,Person\n");
-}
-
-fs::path make_tree(const fs::path& root) {
-  const fs::path src = root / "oi";
-  write_descriptions(src);
-  write_text(src / "validation-annotations-bbox.csv",
-             std::string(kHeader) +
-                 "aaaa000000000001,xclick,/m/mug,1,0.1,0.5,0.2,0.6,0,0,0,0,0\n"       // kept
-                 "aaaa000000000001,xclick,/m/cup,1,0.0,1.0,0.0,0.5,1,0,0,-1,0\n"      // kept (-1 is not 1)
-                 "aaaa000000000001,xclick,/m/tb,1,0.2,0.4,0.2,0.4,0,0,0,1,0\n"        // depiction: dropped
-                 "aaaa000000000001,xclick,/m/p,1,0.2,0.4,0.2,0.4,0,0,0,0,0\n"         // not remapped
-                 "aaaa000000000002,xclick,/m/tb,1,0.25,0.75,0.5,1.0,0,0,1,0,0\n"      // kept (group-of unused)
-                 "aaaa000000000002,xclick,/m/tb,1,0.25,0.75,0.5,1.0,0,0,1,0,0\n"      // exact duplicate
-                 "aaaa000000000003,xclick,/m/p,1,0.2,0.4,0.2,0.4,0,0,0,0,0\n"         // image with no kept box
-                 "aaaa000000000004,xclick,/m/mug,1,0.3,0.4,0.3,0.4,0,0,0,0,0\n");     // image missing on disk
-  for (const char* id : {"aaaa000000000001", "aaaa000000000002", "aaaa000000000003"})
-    write_image(src / "validation" / (std::string(id) + ".jpg"), 64, 48);
-  return src;
-}
-
-OpenImagesOptions options(const fs::path& src, const fs::path& out) {
-  OpenImagesOptions o;
-  o.src = src.string();
-  o.out = out.string();
-  o.quiet = true;
-  return o;
-}
+const char* const kHeader = testing::kOiHeader;
+void write_descriptions(const fs::path& src) { testing::write_oi_descriptions(src); }
+fs::path make_tree(const fs::path& root) { return testing::make_oi_tree(root); }
+OpenImagesOptions options(const fs::path& src, const fs::path& out) { return testing::oi_options(src, out); }
 
 TEST(OpenImages, RemapsFiltersAndWritesYoloLabels) {
   const auto root = fresh_dir();
@@ -165,7 +135,9 @@ TEST(OpenImages, MalformedRowIsReportedByLineNumber) {
       {"bbbb000000000001,xclick,/m/mug,1,0.1,0.5,0.2,0.6,0,0,0,yes,0\n", "IsDepiction is 'yes'"},
       {"../../etc/passwd,xclick,/m/mug,1,0.1,0.5,0.2,0.6,0,0,0,0,0\n", "bad ImageID"},
   };
+  int n = 0;
   for (const auto& c : cases) {
+    ++n;
     const fs::path csv = src / "validation-annotations-bbox.csv";
     write_text(csv, std::string(kHeader) + "bbbb000000000001,xclick,/m/mug,1,0.1,0.5,0.2,0.6,0,0,0,0,0\n" + c.row +
                         "bbbb000000000001,xclick,/m/cup,1,0.1,0.6,0.2,0.6,0,0,0,0,0\n");
@@ -177,7 +149,8 @@ TEST(OpenImages, MalformedRowIsReportedByLineNumber) {
       EXPECT_NE(msg.find(csv.string() + ":3: "), std::string::npos) << msg;
       EXPECT_NE(msg.find(c.why), std::string::npos) << msg;
     }
-    OpenImagesOptions lenient = options(src, root / "out_lenient");
+    // A folder per case: an import of another CSV into the same one is refused.
+    OpenImagesOptions lenient = options(src, root / testing::numbered("out_lenient", n));
     lenient.lenient = true;
     const OpenImagesReport r = import_openimages(lenient);
     EXPECT_EQ(r.splits[0].bad_rows, 1) << c.row;

@@ -59,6 +59,45 @@ TEST(DataYaml, ErrorsNameTheFile) {
   EXPECT_THROW(DataYaml::load((root / "missing.yaml").string()), DataError);
 }
 
+// Every idmap entry is checked when the yaml is read: a key outside the fine
+// ids once made idmap_vector() write out of bounds ({-7: 0}: a heap overflow;
+// {2147483647: 0}: a signed overflow of key + 1, then a wild write).
+TEST(DataYaml, IdmapEntriesAreCheckedWhenRead) {
+  const auto root = fresh_dir();
+  const std::string head = "train: a\nfine_names: [f0, f1]\ncoarse_names: [p, q]\nidmap:\n";
+  const struct {
+    const char* entries;
+    const char* expect;
+  } cases[] = {
+      {"  0: 1\n  -7: 0\n", ":6: idmap -7 -> 0: fine id -7 is not in [0, 2)"},
+      {"  2147483647: 0\n", ":5: idmap 2147483647 -> 0: fine id 2147483647 is not in [0, 2)"},
+      {"  99999999999: 0\n", ":5: idmap 99999999999 -> 0: fine id 99999999999 is not in [0, 2)"},
+      {"  2: 0\n", ":5: idmap 2 -> 0: fine id 2 is not in [0, 2)"},
+      {"  0: 1\n  1: -1\n", ":6: idmap 1 -> -1 is not a coarse id in [0, 2)"},
+      {"  0: 1\n  1: 2\n", ":6: idmap 1 -> 2 is not a coarse id in [0, 2)"},
+      {"  0: 1\n  00: 0\n", ":6: idmap: fine id 0 appears twice (first on line 5)"},
+      {"  x: 1\n", ":5: idmap: fine id 'x' is not an integer"},
+      {"  0: one\n", ":5: idmap 0 -> 'one': the coarse id is not an integer"},
+  };
+  for (const auto& c : cases) {
+    write_text(root / "d.yaml", head + c.entries);
+    try {
+      const DataYaml y = DataYaml::load((root / "d.yaml").string());
+      ADD_FAILURE() << "accepted " << c.entries << " (idmap_vector size " << y.idmap_vector().size() << ")";
+    } catch (const DataError& e) {
+      const std::string msg = e.what();
+      EXPECT_NE(msg.find((root / "d.yaml").string() + c.expect), std::string::npos) << msg;
+    }
+  }
+  // Without fine_names the fine ids are the `names` ids.
+  write_text(root / "n.yaml", "train: a\nnames: [a, b, c]\ncoarse_names: [p]\nidmap: {2: 0, 3: 0}\n");
+  EXPECT_THROW(DataYaml::load((root / "n.yaml").string()), DataError);
+  write_text(root / "ok.yaml", head + "  1: 0\n");
+  const DataYaml ok = DataYaml::load((root / "ok.yaml").string());
+  EXPECT_EQ(ok.idmap_vector(), (std::vector<int>{-1, 0}));  // one entry per fine id, -1 = unmapped
+  EXPECT_EQ(ok.valid_coarse(), (std::vector<int>{0}));
+}
+
 TEST(YoloDataset, ScansImagesLabelsBackgroundsAndListFiles) {
   const auto root = fresh_dir();
   write_image(root / "images/train/a.jpg", 20, 10);

@@ -2,10 +2,17 @@
 #include "personalize/store.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include <chrono>
+#include <climits>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <sstream>
+#include <thread>
 
 namespace auxft::personalize {
 namespace {
@@ -87,6 +94,142 @@ TEST(Store, LoadValidates) {
   write(p, head + R"([{"name": "a", "fine": 0, "coarse": 1, "count": 1, "mean": [1, 2]}]})");
   EXPECT_EQ(PrototypeStore::load(p).instances.size(), 1u);
   EXPECT_THROW(PrototypeStore::load(temp_path("missing.json")), StoreError);
+}
+
+std::string read_all(const std::string& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+// A dim-2 store holding one instance 'a' with the given fine id and count.
+std::string one_instance_store(const std::string& fine, const std::string& count) {
+  return R"({"format": "auxft-prototypes-1", "model_sha256": "", "features": "auxft", "pool": "mean", "dim": 2, )"
+         R"("instances": [{"name": "a", "fine": )" + fine + R"(, "coarse": 1, "count": )" + count +
+         R"(, "mean": [1, 2]}]})";
+}
+
+void expect_store_error(const std::function<void()>& f, const std::vector<std::string>& parts) {
+  try {
+    f();
+    ADD_FAILURE() << "no StoreError";
+  } catch (const StoreError& e) {
+    for (const std::string& part : parts) EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+  }
+}
+
+// `personalize enroll` run N times at once on one store: every process's
+// vectors must survive (the read-modify-write once lost all but one).
+TEST(Store, ConcurrentEnrollsKeepEveryUpdate) {
+  constexpr int kChildren = 8, kRounds = 3;
+  for (int round = 0; round < kRounds; ++round) {
+    const std::string p = temp_path("concurrent" + std::to_string(round) + ".json");
+    std::filesystem::remove(p);
+    int go[2];
+    ASSERT_EQ(::pipe(go), 0);
+    std::vector<pid_t> children;
+    for (int c = 0; c < kChildren; ++c) {
+      const pid_t pid = ::fork();
+      ASSERT_GE(pid, 0);
+      if (pid == 0) {
+        ::close(go[1]);
+        char byte;
+        (void)!::read(go[0], &byte, 1);  // EOF when the parent closes its end: all start together
+        int rc = 0;
+        try {
+          update_store(p, [c](PrototypeStore& s) {
+            s.enroll("shared", 1, "c1", {static_cast<float>(c), 1.0f});
+            s.enroll("child" + std::to_string(c), 2, "c2", {static_cast<float>(c), 0.0f});
+            // The enroll command computes features here: a window of tens of ms.
+            std::this_thread::sleep_for(std::chrono::milliseconds(20));
+          });
+        } catch (...) {
+          rc = 1;
+        }
+        ::_exit(rc);
+      }
+      children.push_back(pid);
+    }
+    ::close(go[0]);
+    ::close(go[1]);
+    for (pid_t pid : children) {
+      int status = 0;
+      ASSERT_EQ(::waitpid(pid, &status, 0), pid);
+      EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << "round " << round;
+    }
+    const PrototypeStore s = PrototypeStore::load(p);
+    ASSERT_EQ(s.instances.size(), static_cast<size_t>(kChildren + 1)) << "round " << round;
+    std::set<std::string> names;
+    std::set<int> fines;
+    for (const StoreInstance& i : s.instances) {
+      names.insert(i.name);
+      fines.insert(i.fine);
+      if (i.name == "shared") {
+        EXPECT_EQ(i.count, kChildren);
+        EXPECT_NEAR(i.mean[0], (kChildren - 1) / 2.0, 1e-5);  // the mean of 0..7, in any order
+      } else {
+        EXPECT_EQ(i.count, 1) << i.name;
+      }
+    }
+    for (int c = 0; c < kChildren; ++c) EXPECT_TRUE(names.count("child" + std::to_string(c))) << c;
+    EXPECT_EQ(fines.size(), static_cast<size_t>(kChildren + 1));
+    EXPECT_EQ(*fines.rbegin(), kChildren);  // fine ids 0..8, none skipped or repeated
+  }
+}
+
+// count 2^63-1 + one enroll once wrote a negative count (a store that no
+// longer loads). Now the store is refused, named, and left as it was.
+TEST(Store, CountOverflowIsRefusedAndTheStoreIsLeftUnchanged) {
+  const std::string p = temp_path("count_max.json");
+  std::ofstream(p) << one_instance_store("0", "9223372036854775807");
+  const std::string before = read_all(p);
+  auto enroll_a = [&] { update_store(p, [](PrototypeStore& s) { s.enroll("a", 1, "", {1, 2}); }); };
+  expect_store_error(enroll_a, {p, "instance 'a'", "count 9223372036854775807"});
+  EXPECT_EQ(read_all(p), before);
+
+  // At the documented bound the store loads, and one more vector is refused.
+  std::ofstream(p) << one_instance_store("0", std::to_string(PrototypeStore::kMaxCount));
+  const std::string at_limit = read_all(p);
+  EXPECT_EQ(PrototypeStore::load(p).instances.at(0).count, PrototypeStore::kMaxCount);
+  expect_store_error(enroll_a, {p, "enroll 'a'", "count " + std::to_string(PrototypeStore::kMaxCount)});
+  EXPECT_EQ(read_all(p), at_limit);
+
+  for (const char* count : {"9223372036854775808", "-1", "1.5", "\"3\""}) {
+    std::ofstream(p) << one_instance_store("0", count);
+    expect_store_error([&] { PrototypeStore::load(p); }, {p, "instance 'a'", "count"});
+  }
+}
+
+// fine 2^31-1: the next fine id (fine + 1) overflowed int.
+TEST(Store, FineIdsOutOfRangeAreRefused) {
+  const std::string p = temp_path("fine_max.json");
+  for (const char* fine : {"2147483647", "2147483648", "-1", "1048576", "0.5"}) {
+    std::ofstream(p) << one_instance_store(fine, "1");
+    expect_store_error([&] { PrototypeStore::load(p); }, {p, "instance 'a'", std::string("fine id ") + fine});
+  }
+  std::ofstream(p) << one_instance_store(std::to_string(PrototypeStore::kMaxFine - 1), "1");
+  PrototypeStore full = PrototypeStore::load(p);
+  expect_store_error([&] { full.enroll("b", 1, "", {1, 2}); }, {"enroll 'b'", "no fine id left"});
+  EXPECT_EQ(full.instances.size(), 1u);
+
+  PrototypeStore built;  // made in memory, not loaded: enroll checks too
+  built.dim = 2;
+  built.instances.push_back({"a", INT_MAX, 1, "", 1, {1, 2}});
+  EXPECT_THROW(built.enroll("b", 1, "", {1, 2}), StoreError);
+  EXPECT_EQ(built.instances.size(), 1u);
+}
+
+TEST(Store, UpdateStoreCreatesTheStoreAndWritesNothingWhenTheUpdateThrows) {
+  const std::string p = temp_path("update/new.json");
+  std::filesystem::remove_all(std::filesystem::path(p).parent_path());
+  const PrototypeStore s = update_store(p, [](PrototypeStore& st) { st.enroll("x", 4, "cup", {1, 2, 3}); });
+  EXPECT_EQ(s.instances.at(0).name, "x");
+  EXPECT_EQ(PrototypeStore::load(p).instances.at(0).mean, (std::vector<float>{1, 2, 3}));
+  const std::string before = read_all(p);
+  expect_store_error([&] { update_store(p, [](PrototypeStore& st) { st.enroll("y", 4, "cup", {1, 2}); }); },
+                     {p + ": enroll 'y': vector of length 2"});
+  EXPECT_EQ(read_all(p), before);
 }
 
 }  // namespace

@@ -2,19 +2,24 @@
 // or two large, plainly coloured shapes (class 0 = filled circle, 1 = filled
 // square, 2 = triangle) on a textured background, in the YOLO layout with a
 // data.yaml whose train and val splits are the same images; and its
-// built-in-oracle cache.
+// built-in-oracle cache; and the small training runs the trainer tests share.
 #pragma once
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <string>
+#include <utility>
 
 #include "core/random.h"
 #include "data/oracle_cache.h"
 #include "nn/oracle.h"
+#include "train/trainer.h"
 
 namespace auxft::train::testing {
 
@@ -71,6 +76,41 @@ inline std::string cache_builtin_oracle(const std::string& yaml, const std::file
   wo.data_root = root;
   data::write_oracle_cache(cache_dir.string(), cfg, images, *oracle, wo);
   return cache_dir.string();
+}
+
+// A data set of n images and its oracle cache at imgsz, made once per test process.
+struct TrainerFixture {
+  std::filesystem::path dir;
+  std::string yaml, cache;
+  int imgsz = 224;
+};
+
+inline const TrainerFixture& trainer_fixture(int n, int imgsz = 224) {
+  static std::map<std::pair<int, int>, TrainerFixture> made;
+  auto it = made.find({n, imgsz});
+  if (it != made.end()) return it->second;
+  TrainerFixture f;
+  f.dir = std::filesystem::path(::testing::TempDir()) /
+          ("trainer_fixture_" + std::to_string(n) + "_" + std::to_string(imgsz) + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(f.dir);
+  f.yaml = make_shapes_dataset(f.dir / "data", n, 7);
+  f.cache = cache_builtin_oracle(f.yaml, f.dir / "cache", imgsz);
+  f.imgsz = imgsz;
+  return made.emplace(std::make_pair(n, imgsz), f).first->second;
+}
+
+// A quiet small run of the fixture in <fixture>/runs/<name> (reused: exist_ok).
+inline TrainOptions small_run(const TrainerFixture& f, const std::string& name) {
+  TrainOptions o;
+  o.data = f.yaml;
+  o.oracle_cache = f.cache;
+  o.imgsz = f.imgsz;
+  o.batch = 8;
+  o.workers = 1;
+  o.warmup_iters = 0;
+  o.out = (f.dir / "runs" / name).string();
+  o.exist_ok = true;
+  return o;
 }
 
 }  // namespace auxft::train::testing

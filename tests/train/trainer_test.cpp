@@ -16,35 +16,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
-struct Fixture {
-  fs::path dir;
-  std::string yaml, cache;
-};
+using testing::small_run;
+using Fixture = testing::TrainerFixture;
 
-const Fixture& fixture(int n) {
-  static std::map<int, Fixture> made;
-  auto it = made.find(n);
-  if (it != made.end()) return it->second;
-  Fixture f;
-  f.dir = fs::path(::testing::TempDir()) / ("trainer_fixture_" + std::to_string(n) + "_" + std::to_string(::getpid()));
-  fs::remove_all(f.dir);
-  f.yaml = testing::make_shapes_dataset(f.dir / "data", n, 7);
-  f.cache = testing::cache_builtin_oracle(f.yaml, f.dir / "cache", 224);
-  return made.emplace(n, f).first->second;
-}
-
-TrainOptions small_run(const Fixture& f, const std::string& name) {
-  TrainOptions o;
-  o.data = f.yaml;
-  o.oracle_cache = f.cache;
-  o.imgsz = 224;
-  o.batch = 8;
-  o.workers = 1;
-  o.warmup_iters = 0;
-  o.out = (f.dir / "runs" / name).string();
-  o.exist_ok = true;
-  return o;
-}
+const Fixture& fixture(int n) { return testing::trainer_fixture(n); }
 
 TEST(Trainer, overfits_eight_images_and_distills) {
   const Fixture& f = fixture(8);
@@ -95,7 +70,7 @@ TEST(Trainer, resume_continues_bit_for_bit) {
   // First run: stop after epoch 1 by making the second epoch fail before its first step.
   a.loss_injection = [](int64_t epoch, int64_t) { return epoch == 1 ? std::nan("") : 0.0; };
   EXPECT_THROW(train(a), std::runtime_error);
-  // The NaN stop re-saved epoch 1's state; resume from it.
+  // The NaN stop kept epoch 1's checkpoint; resume from it.
   a.loss_injection = nullptr;
   a.resume = true;
   train(a);
@@ -134,6 +109,8 @@ TEST(Trainer, nan_loss_stops_with_a_usable_checkpoint) {
   for (const auto& [name, t] : file.tensors)
     for (double v : t.to_vector()) ASSERT_TRUE(std::isfinite(v)) << name;
   EXPECT_EQ(file.metadata.at("epoch"), "0");
+  // No epoch completed: no training state, so --resume does not restart from mid-epoch weights.
+  EXPECT_FALSE(fs::exists(f.dir / "runs" / "nan" / "weights" / "last_state.safetensors"));
 }
 
 }  // namespace

@@ -1,0 +1,10 @@
+# Tests of the auxft CLI (label: apps): they run the built binary as a child
+# process and check its exit status (never a signal) and its messages.
+file(GLOB APPS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(APPS_TEST_SOURCES AND TARGET auxft)
+  add_executable(cli_tests ${APPS_TEST_SOURCES})
+  target_link_libraries(cli_tests PRIVATE auxft_data auxft_nn GTest::gtest_main)
+  target_compile_definitions(cli_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
+  add_dependencies(cli_tests auxft)
+  gtest_discover_tests(cli_tests PROPERTIES LABELS apps ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
+endif()

@@ -1,0 +1,179 @@
+// The auxft CLI run as a child process: every --threads / --workers option
+// rejects an out-of-range count with a CLI error (exit code 105, the CLI11
+// ValidationError code) instead of a SIGSEGV in libgomp or an abort; detect on
+// a folder with a degenerate image names it and goes on; option values that
+// are not numbers are named instead of "stoi" / "stof", a missing metadata key
+// is not a "map::at".
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <string>
+#include <vector>
+
+#include "nn/safetensors.h"
+#include "nn/yolo/yolov8.h"
+#include "nn/yolo/yolov8_io.h"
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct CliRun {
+  bool signalled = false;
+  int signal = 0, code = -1;
+  std::string output;  // stdout and stderr together
+};
+
+// Runs AUXFT_CLI_EXE with args; output captured through a file.
+CliRun run_cli(const std::vector<std::string>& args, const fs::path& dir) {
+  const fs::path log = dir / "cli_output.txt";
+  std::vector<std::string> argv_s{AUXFT_CLI_EXE};
+  argv_s.insert(argv_s.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : argv_s) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    ::execv(argv[0], argv.data());
+    ::_exit(127);
+  }
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  CliRun r;
+  r.signalled = WIFSIGNALED(status);
+  r.signal = r.signalled ? WTERMSIG(status) : 0;
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream in(log);
+  r.output.assign(std::istreambuf_iterator<char>(in), {});
+  return r;
+}
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("auxft_cli_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+// A tiny random YOLOv8n (2 classes) in the ultralytics safetensors layout.
+fs::path write_tiny_weights(const fs::path& dir) {
+  const fs::path p = dir / "tiny.safetensors";
+  auxft::nn::YoloV8 m({'n', 2, 0, true});
+  auxft::nn::save_weights(m, p.string(), auxft::nn::yolov8_metadata(m));
+  return p;
+}
+
+void write_image(const fs::path& p, int w, int h) {
+  ASSERT_TRUE(cv::imwrite(p.string(), cv::Mat(h, w, CV_8UC3, cv::Scalar(40, 90, 160)))) << p;
+}
+
+void expect_cli_error(const CliRun& r, const std::string& message) {
+  EXPECT_FALSE(r.signalled) << "killed by signal " << r.signal << "\n" << r.output;
+  EXPECT_EQ(r.code, 105) << r.output;  // CLI::ExitCodes::ValidationError
+  EXPECT_NE(r.output.find(message), std::string::npos) << r.output;
+}
+
+TEST(CliThreads, DetectRejectsTooManyThreads) {
+  const fs::path dir = fresh_dir("detect_threads");
+  const fs::path weights = write_tiny_weights(dir);
+  write_image(dir / "a.jpg", 64, 48);
+  const CliRun r = run_cli({"detect", "--weights", weights.string(), "--source", (dir / "a.jpg").string(), "--imgsz",
+                         "64", "--out", (dir / "out").string(), "--threads", "100000"},
+                        dir);
+  expect_cli_error(r, "--threads: 100000 is out of range: must be between 0 and 256");
+  expect_cli_error(run_cli({"detect", "--weights", weights.string(), "--source", dir.string(), "--threads", "many"}, dir),
+                   "--threads: 'many' is not an integer");
+}
+
+TEST(CliThreads, EveryCommandWithThreadsOrWorkersRejectsTooMany) {
+  const fs::path dir = fresh_dir("all_threads");
+  const fs::path file = dir / "any.txt";  // ExistingFile options only need a file
+  std::ofstream(file) << "x";
+  const std::string f = file.string(), out = (dir / "out").string();
+  const std::vector<std::vector<std::string>> commands = {
+      {"eval", "fewshot", "--model", f, "--root", out, "--threads", "100000"},
+      {"personalize", "detect", "--model", f, "--store", f, "--source", f, "--threads", "100000"},
+      {"personalize", "enroll", "--model", f, "--store", f, "--image", f, "--threads", "100000"},
+      {"cache-oracle", "--data", f, "--out", out, "--threads", "100000"},
+      {"data", "synth", "--out", out, "--threads", "100000"},
+      {"train", "--data", f, "--workers", "100000"},
+  };
+  for (const auto& args : commands) {
+    SCOPED_TRACE(args[0] + " " + args[1]);
+    const std::string flag = args[args.size() - 2];
+    expect_cli_error(run_cli(args, dir), flag + ": 100000 is out of range: must be between 0 and 256");
+  }
+  EXPECT_FALSE(fs::exists(out));  // nothing ran
+}
+
+TEST(CliDetect, FolderWithAThinImageNamesItAndDetectsTheRest) {
+  const fs::path dir = fresh_dir("detect_thin");
+  const fs::path weights = write_tiny_weights(dir);
+  fs::create_directories(dir / "src");
+  write_image(dir / "src" / "a_good.jpg", 64, 48);
+  write_image(dir / "src" / "b_thin.png", 4000, 1);
+  const fs::path out = dir / "out";
+  const CliRun r = run_cli({"detect", "--weights", weights.string(), "--source", (dir / "src").string(), "--imgsz", "64",
+                         "--conf", "0.9", "--out", out.string()},
+                        dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_EQ(r.code, 0) << r.output;  // as for a corrupt JPEG: skipped, the run succeeds
+  EXPECT_NE(r.output.find("b_thin.png: skipped: cannot use image"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("1 image(s) skipped:"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(out / "labels" / "a_good.txt")) << r.output;
+  EXPECT_TRUE(fs::exists(out / "a_good.jpg")) << r.output;
+  EXPECT_FALSE(fs::exists(out / "labels" / "b_thin.txt"));
+}
+
+TEST(CliValues, NonNumericShotsAreNamed) {
+  const fs::path dir = fresh_dir("shots");
+  const fs::path weights = write_tiny_weights(dir);
+  const CliRun r = run_cli({"eval", "fewshot", "--model", weights.string(), "--root", dir.string(), "--shots", "1,five"},
+                        dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("auxft: error: --shots: 'five' is not an integer"), std::string::npos) << r.output;
+}
+
+TEST(CliValues, NonNumericBoxIsNamed) {
+  const fs::path dir = fresh_dir("box");
+  const fs::path weights = write_tiny_weights(dir);
+  write_image(dir / "a.jpg", 64, 48);
+  const CliRun r = run_cli({"personalize", "enroll", "--model", weights.string(), "--store", (dir / "s.json").string(),
+                            "--image", (dir / "a.jpg").string(), "--features", "last", "--box", "1,2,x,4", "--name",
+                            "mug"},
+                           dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_EQ(r.code, 1) << r.output;
+  EXPECT_NE(r.output.find("auxft: error: --box '1,2,x,4': 'x' is not a number"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "s.json"));
+}
+
+// Re-exporting an export whose metadata lacks a key the summary prints (an
+// older or hand-edited file): the summary says "(not set)" instead of the run
+// failing with "map::at" after the file was written.
+TEST(CliValues, ExportSummaryOfAFileWithoutAnOracleKey) {
+  const fs::path dir = fresh_dir("export_keys");
+  const fs::path weights = write_tiny_weights(dir), first = dir / "first.safetensors";
+  CliRun r = run_cli({"export", "--weights", weights.string(), "--out", first.string()}, dir);
+  ASSERT_EQ(r.code, 0) << r.output;
+  auxft::nn::SafetensorsFile f = auxft::nn::read_safetensors(first.string());
+  ASSERT_EQ(f.metadata.erase("oracle"), 1u);
+  const fs::path stripped = dir / "stripped.safetensors", second = dir / "second.safetensors";
+  auxft::nn::write_safetensors(stripped.string(), f.tensors, f.metadata);
+  r = run_cli({"export", "--weights", stripped.string(), "--out", second.string()}, dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("oracle        (not set)"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(second));
+}
+
+}  // namespace
