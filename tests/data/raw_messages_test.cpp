@@ -9,23 +9,13 @@
 #include "data_test_util.h"
 #include "nn/dinov2.h"
 #include "nn/yolo/yolov8_io.h"
+#include "tests/support/error_message.h"
 
 namespace auxft::data {
 namespace {
 
 namespace fs = std::filesystem;
 using testing::fresh_dir;
-
-// The message of the std::exception f throws, or "" when it throws none.
-template <typename F>
-std::string error_of(F&& f) {
-  try {
-    f();
-  } catch (const std::exception& e) {
-    return e.what();
-  }
-  return "";
-}
 
 // A version-1 .npy file with the given header dict and `data_bytes` zero bytes.
 fs::path write_npy(const fs::path& p, const std::string& dict, size_t data_bytes) {
@@ -43,26 +33,26 @@ fs::path write_npy(const fs::path& p, const std::string& dict, size_t data_bytes
 TEST(RawMessages, NpyShapeOutOfRangeOrLargerThanTheFileNamesTheFile) {
   const fs::path dir = fresh_dir();
   const fs::path huge = write_npy(dir / "huge.npy", "{'descr': '<f4', 'fortran_order': False, 'shape': (99999999999999999999,), }", 8);
-  EXPECT_EQ(error_of([&] { load_npy(huge.string()); }),
+  EXPECT_EQ(auxft::testing::error_message([&] { load_npy(huge.string()); }),
             "npy: " + huge.string() + ": shape dimension: '99999999999999999999' is out of the 64-bit integer range");
   const fs::path big = write_npy(dir / "big.npy", "{'descr': '<f4', 'fortran_order': False, 'shape': (1000000000, 1000000000), }", 8);
-  EXPECT_EQ(error_of([&] { load_npy(big.string()); }),
+  EXPECT_EQ(auxft::testing::error_message([&] { load_npy(big.string()); }),
             "npy: " + big.string() + ": truncated data: shape [1000000000, 1000000000] needs more than the 8 bytes after the header");
   const fs::path ok = write_npy(dir / "ok.npy", "{'descr': '<f4', 'fortran_order': False, 'shape': (2, 0), }", 0);
   EXPECT_EQ(load_npy(ok.string()).numel(), 0);
 }
 
 TEST(RawMessages, NamesJsonWithABadClassIdSaysSo) {
-  EXPECT_EQ(error_of([] { nn::parse_names_json(R"({"0": "cat", "dog": "dog"})"); }),
+  EXPECT_EQ(auxft::testing::error_message([] { nn::parse_names_json(R"({"0": "cat", "dog": "dog"})"); }),
             "auxft.names: class id: 'dog' is not an integer");
-  EXPECT_EQ(error_of([] { nn::parse_names_json(R"({"99999999999": "x"})"); }),
+  EXPECT_EQ(auxft::testing::error_message([] { nn::parse_names_json(R"({"99999999999": "x"})"); }),
             "auxft.names: class id: '99999999999' is out of range: must be between 0 and 999999");
   EXPECT_EQ(nn::parse_names_json(R"({"1": "b", "0": "a"})"), (std::vector<std::string>{"a", "b"}));
 }
 
 TEST(RawMessages, DinoLayerIndexOutOfRangeNamesTheTensor) {
   const nn::NamedTensors entries{{"encoder.layer.99999999999.layer_scale1.lambda1", Tensor::zeros({4})}};
-  EXPECT_EQ(error_of([&] { nn::dinov2_to_hub_names(entries, nullptr); }),
+  EXPECT_EQ(auxft::testing::error_message([&] { nn::dinov2_to_hub_names(entries, nullptr); }),
             "DINOv2 weights: layer index of 'encoder.layer.99999999999.layer_scale1.lambda1': '99999999999' is out of "
             "range: must be between -2147483648 and 2147483647");
 }

@@ -14,23 +14,13 @@
 #include "data/synth_util.h"
 #include "data_test_util.h"
 #include "util/threads.h"
+#include "tests/support/error_message.h"
 
 namespace auxft::data {
 namespace {
 
 namespace fs = std::filesystem;
 using testing::fresh_dir;
-
-// The error message of f's std::invalid_argument, or "" when it throws none.
-template <typename F>
-std::string invalid_argument_of(F&& f) {
-  try {
-    f();
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "";
-}
 
 TEST(ThreadBounds, SetNumThreadsClampsToTheMax) {
   const int before = num_threads();
@@ -52,10 +42,10 @@ TEST(ThreadBounds, DataLoaderRejectsTooManyWorkersWithoutStartingThem) {
   LoaderOptions o;
   o.imgsz = 16, o.batch_size = 1;
   o.workers = 100000;
-  EXPECT_EQ(invalid_argument_of([&] { DataLoader dl(ds, o); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([&] { DataLoader dl(ds, o); }),
             "DataLoader: workers 100000 is out of range: must be between 0 and 256");
   o.workers = -1;
-  EXPECT_EQ(invalid_argument_of([&] { DataLoader dl(ds, o); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([&] { DataLoader dl(ds, o); }),
             "DataLoader: workers -1 is out of range: must be between 0 and 256");
   o.workers = util::kMaxThreads;  // the bound itself is fine
   DataLoader dl(ds, o);
@@ -71,7 +61,7 @@ TEST(ThreadBounds, SynthRejectsTooManyThreads) {
   so.train_images = 1, so.val_images = 0, so.test_images = 0;
   so.write_pod = false;
   so.threads = 100000;
-  EXPECT_EQ(invalid_argument_of([&] { generate_synth(so); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([&] { generate_synth(so); }),
             "synth: threads 100000 is out of range: must be between 0 and 256");
 }
 

@@ -20,6 +20,7 @@
 #include "nn/yolo/yolov8.h"
 #include "nn/yolo/yolov8_io.h"
 #include "personalize/auxft_model.h"
+#include "tests/support/error_message.h"
 
 namespace auxft::exporting {
 namespace {
@@ -80,20 +81,10 @@ std::string write_checkpoint(const std::string& name, const std::string& tensor 
   return path;
 }
 
-// The message of the std::runtime_error `f` throws ("" when it returns).
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const std::runtime_error& e) {
-    return e.what();
-  }
-  return "";
-}
-
 void expect_export_refused(const std::string& ckpt, const std::vector<std::string>& needles) {
   const std::string out = ckpt + ".out";
   fs::remove(out);
-  const std::string what = error_of([&] { export_safetensors(ckpt, out); });
+  const std::string what = auxft::testing::error_message<std::runtime_error>([&] { export_safetensors(ckpt, out); });
   ASSERT_FALSE(what.empty()) << ckpt << ": exported without an error";
   EXPECT_NE(what.find(ckpt), std::string::npos) << what;
   for (const auto& n : needles) EXPECT_NE(what.find(n), std::string::npos) << "'" << n << "' not in: " << what;
@@ -136,7 +127,7 @@ TEST(ExportValidation, HugeClassCountIsRefusedBeforeAllocating) {
     const std::string ckpt =
         write_checkpoint(std::string("nc_") + key + ".safetensors", "", {}, [&](Metadata& m) { m[key] = "1000000000000"; });
     expect_export_refused(ckpt, {key, "1000000000000"});
-    const std::string what = error_of([&] { personalize::load_auxft_model(ckpt); });  // was std::bad_alloc
+    const std::string what = auxft::testing::error_message<std::runtime_error>([&] { personalize::load_auxft_model(ckpt); });  // was std::bad_alloc
     EXPECT_NE(what.find(key), std::string::npos) << what;
   }
 }
@@ -144,12 +135,12 @@ TEST(ExportValidation, HugeClassCountIsRefusedBeforeAllocating) {
 TEST(ExportValidation, DetectLoaderRefusesHugeClassCountAndNameIndex) {
   // `auxft detect` loads through nn::load_yolov8 (was std::bad_alloc for both).
   const std::string nc = write_checkpoint("detect_nc.safetensors", "", {}, [](Metadata& m) { m["auxft.nc"] = "1000000000000"; });
-  const std::string nc_error = error_of([&] { nn::load_yolov8(nc); });
+  const std::string nc_error = auxft::testing::error_message<std::runtime_error>([&] { nn::load_yolov8(nc); });
   EXPECT_NE(nc_error.find(nc), std::string::npos) << nc_error;
   EXPECT_NE(nc_error.find("auxft.nc"), std::string::npos) << nc_error;
   const std::string names = write_checkpoint("detect_names.safetensors", "", {},
                                              [](Metadata& m) { m["auxft.names"] = R"({"0": "a", "99999999999": "b"})"; });
-  const std::string names_error = error_of([&] { nn::load_yolov8(names); });
+  const std::string names_error = auxft::testing::error_message<std::runtime_error>([&] { nn::load_yolov8(names); });
   EXPECT_NE(names_error.find(names), std::string::npos) << names_error;
   EXPECT_NE(names_error.find("99999999999"), std::string::npos) << names_error;
 }
@@ -175,7 +166,7 @@ TEST(ExportValidation, HugeJsonNameIndexIsRefused) {
     m["auxft.names"] = R"({"0": "a", "99999999999": "b"})";
   });
   expect_export_refused(ckpt, {"auxft.names", "99999999999"});
-  const std::string what = error_of([&] { personalize::load_auxft_model(ckpt); });  // was std::bad_alloc
+  const std::string what = auxft::testing::error_message<std::runtime_error>([&] { personalize::load_auxft_model(ckpt); });  // was std::bad_alloc
   EXPECT_NE(what.find("auxft.names"), std::string::npos) << what;
 }
 
@@ -193,7 +184,7 @@ TEST(ExportValidation, FrozenFileWithMismatchedShapeIsRefused) {
     if (k == "model.22.cv3.1.2.bias") t = Tensor::zeros({2});
   const std::string bad = temp_file("frozen_bad.auxft.safetensors");
   nn::write_safetensors(bad, f.tensors, f.metadata);
-  const std::string what = error_of([&] { load_frozen(bad); });
+  const std::string what = auxft::testing::error_message<std::runtime_error>([&] { load_frozen(bad); });
   EXPECT_NE(what.find(bad), std::string::npos) << what;
   EXPECT_NE(what.find("model.22.cv3.1.2.bias"), std::string::npos) << what;
   EXPECT_NE(what.find("found [2]"), std::string::npos) << what;
@@ -202,20 +193,20 @@ TEST(ExportValidation, FrozenFileWithMismatchedShapeIsRefused) {
 TEST(ExportValidation, FoldBatchNormChecksItsInputs) {
   const auto one = [](double v, Shape s) { return Tensor::full(s, v); };
   // A BatchNorm shorter than the conv's output channels (was read out of bounds).
-  const std::string short_bn = error_of([&] {
+  const std::string short_bn = auxft::testing::error_message<std::runtime_error>([&] {
     fold_batchnorm({{"p.conv.weight", one(1, {2, 1, 1, 1})}, {"p.bn.weight", one(1, {1})}, {"p.bn.bias", one(0, {2})},
                     {"p.bn.running_mean", one(0, {2})}, {"p.bn.running_var", one(1, {2})}});
   });
   EXPECT_NE(short_bn.find("p.bn.weight"), std::string::npos) << short_bn;
   EXPECT_NE(short_bn.find("[1]"), std::string::npos) << short_bn;
   // No output channels (was a division by zero).
-  const std::string empty = error_of([&] {
+  const std::string empty = auxft::testing::error_message<std::runtime_error>([&] {
     fold_batchnorm({{"p.conv.weight", one(1, {0, 1, 1, 1})}, {"p.bn.weight", one(1, {0})}, {"p.bn.bias", one(0, {0})},
                     {"p.bn.running_mean", one(0, {0})}, {"p.bn.running_var", one(1, {0})}});
   });
   EXPECT_NE(empty.find("p.conv.weight"), std::string::npos) << empty;
   // A 1-d "conv weight".
-  const std::string flat = error_of([&] {
+  const std::string flat = auxft::testing::error_message<std::runtime_error>([&] {
     fold_batchnorm({{"p.conv.weight", one(1, {2})}, {"p.bn.weight", one(1, {2})}, {"p.bn.bias", one(0, {2})},
                     {"p.bn.running_mean", one(0, {2})}, {"p.bn.running_var", one(1, {2})}});
   });
@@ -234,7 +225,7 @@ TEST(ExportValidation, OutputEqualToTheWeightsIsRefused) {
   fs::create_hard_link(ckpt, link);
   for (const std::string& out : {ckpt, dotted, link}) {
     for (bool force : {false, true}) {
-      const std::string what = error_of([&] { export_safetensors(ckpt, out, force); });
+      const std::string what = auxft::testing::error_message<std::runtime_error>([&] { export_safetensors(ckpt, out, force); });
       EXPECT_NE(what.find("same file"), std::string::npos) << out << ": " << what;
     }
   }
@@ -245,7 +236,7 @@ TEST(ExportValidation, OutputEqualToTheWeightsIsRefused) {
 TEST(ExportValidation, OverwritingAnotherCheckpointNeedsForce) {
   const std::string ckpt = write_checkpoint("src.safetensors"), other = write_checkpoint("other_ckpt.safetensors");
   const std::string before = sha(other);
-  const std::string what = error_of([&] { export_safetensors(ckpt, other); });
+  const std::string what = auxft::testing::error_message<std::runtime_error>([&] { export_safetensors(ckpt, other); });
   EXPECT_NE(what.find(other), std::string::npos) << what;
   EXPECT_NE(what.find("--force"), std::string::npos) << what;
   EXPECT_EQ(sha(other), before);

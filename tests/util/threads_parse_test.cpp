@@ -9,21 +9,10 @@
 
 #include "util/parse.h"
 #include "util/threads.h"
+#include "tests/support/error_message.h"
 
 namespace auxft::util {
 namespace {
-
-// The message of the exception f throws, or "" (and a failure) if it throws none.
-template <typename E, typename F>
-std::string message_of(F&& f) {
-  try {
-    f();
-  } catch (const E& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "no exception";
-  return "";
-}
 
 TEST(ThreadCount, BoundsAreZeroToMax) {
   EXPECT_EQ(kMaxThreads, 256);
@@ -48,7 +37,7 @@ TEST(ThreadCount, TextFormAsTheCommandLineGivesIt) {
 TEST(ThreadCount, CheckedThrowsNamingWhatAndClampStaysInRange) {
   EXPECT_EQ(checked_thread_count(0, "--workers"), 0);
   EXPECT_EQ(checked_thread_count(256, "--workers"), 256);
-  EXPECT_EQ(message_of<std::invalid_argument>([] { checked_thread_count(100000, "--workers"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([] { checked_thread_count(100000, "--workers"); }),
             "--workers 100000 is out of range: must be between 0 and 256");
   // 2^32 + 2 would narrow to 2 through a plain int cast.
   EXPECT_THROW(checked_thread_count((int64_t{1} << 32) + 2, "w"), std::invalid_argument);
@@ -62,20 +51,20 @@ TEST(Parse, IntegersWholeTextOnly) {
   EXPECT_EQ(parse_int64("640", "imgsz"), 640);
   EXPECT_EQ(parse_int64("-3", "x"), -3);
   EXPECT_EQ(parse_int64("9223372036854775807", "x"), INT64_MAX);
-  EXPECT_EQ(message_of<std::invalid_argument>([] { parse_int64("12x", "w.safetensors: metadata 'imgsz'"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([] { parse_int64("12x", "w.safetensors: metadata 'imgsz'"); }),
             "w.safetensors: metadata 'imgsz': '12x' is not an integer");
-  EXPECT_EQ(message_of<std::invalid_argument>([] { parse_int64("", "--shots"); }), "--shots: '' is not an integer");
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([] { parse_int64("", "--shots"); }), "--shots: '' is not an integer");
   EXPECT_THROW(parse_int64(" 1", "x"), std::invalid_argument);
   EXPECT_THROW(parse_int64("1.5", "x"), std::invalid_argument);
-  EXPECT_EQ(message_of<std::out_of_range>([] { parse_int64("9223372036854775808", "nc"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::out_of_range>([] { parse_int64("9223372036854775808", "nc"); }),
             "nc: '9223372036854775808' is out of the 64-bit integer range");
   EXPECT_EQ(parse_int("-7", "x"), -7);
-  EXPECT_EQ(message_of<std::out_of_range>([] { parse_int("3000000000", "--shots"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::out_of_range>([] { parse_int("3000000000", "--shots"); }),
             "--shots: '3000000000' is out of range: must be between -2147483648 and 2147483647");
-  EXPECT_EQ(message_of<std::out_of_range>([] { parse_int64_in("0", 1, 10, "--shots"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::out_of_range>([] { parse_int64_in("0", 1, 10, "--shots"); }),
             "--shots: '0' is out of range: must be between 1 and 10");
   EXPECT_EQ(parse_uint64("18446744073709551615", "id"), UINT64_MAX);
-  EXPECT_EQ(message_of<std::invalid_argument>([] { parse_uint64("-1", "auxft.names key"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([] { parse_uint64("-1", "auxft.names key"); }),
             "auxft.names key: '-1' is not a non-negative integer");
 }
 
@@ -83,7 +72,7 @@ TEST(Parse, FloatsAndLookups) {
   EXPECT_DOUBLE_EQ(parse_double("1.5", "x"), 1.5);
   EXPECT_DOUBLE_EQ(parse_double("-2e-3", "x"), -2e-3);
   EXPECT_FLOAT_EQ(parse_float("10.25", "--box"), 10.25f);
-  EXPECT_EQ(message_of<std::invalid_argument>([] { parse_float("1,5", "--box '1,5,3,4' x0"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([] { parse_float("1,5", "--box '1,5,3,4' x0"); }),
             "--box '1,5,3,4' x0: '1,5' is not a number");
   EXPECT_THROW(parse_double("", "x"), std::invalid_argument);
   EXPECT_THROW(parse_double(" 1", "x"), std::invalid_argument);
@@ -91,7 +80,7 @@ TEST(Parse, FloatsAndLookups) {
   EXPECT_THROW(parse_float("1e300", "x"), std::out_of_range);
   const std::map<std::string, std::string> meta{{"nc", "3"}};
   EXPECT_EQ(lookup(meta, "nc", "m.safetensors: metadata"), "3");
-  EXPECT_EQ(message_of<std::out_of_range>([&] { lookup(meta, "imgsz", "m.safetensors: metadata"); }),
+  EXPECT_EQ(auxft::testing::error_message<std::out_of_range>([&] { lookup(meta, "imgsz", "m.safetensors: metadata"); }),
             "m.safetensors: metadata: no 'imgsz'");
 }
 
