@@ -106,35 +106,41 @@ void run_personal_detect(const PersonalizeArgs& a) {
   const auto files = data::list_sources(a.source);
   const fs::path out = data::next_run_dir(a.out, a.exist_ok);
   fs::create_directories(out);
+  // Personal names after the coarse names: class id nc + fine.
+  std::vector<std::string> names = model.names;
+  for (const auto& s : store.instances) {
+    if (names.size() <= model.names.size() + s.fine) names.resize(model.names.size() + s.fine + 1);
+    names[model.names.size() + s.fine] = s.name;
+  }
+  std::vector<std::string> skipped;
   for (const fs::path& f : files) {
-    cv::Mat img;
+    // One bad image (unreadable, degenerate size) is reported by name and skipped, as `auxft detect` does.
     try {
-      img = data::read_image(f.string());
+      cv::Mat img = data::read_image(f.string());
+      const auto dets = p.detect(img, a.conf, a.iou, a.use_coarse);
+      std::vector<nn::Detection> draw;
+      std::string line = f.filename().string() + ":";
+      for (const auto& d : dets) {
+        nn::Detection x = d.det;
+        if (d.fine != pz::kNoFine) x.cls = static_cast<int>(model.names.size()) + d.fine;
+        draw.push_back(x);
+        char conf[32];
+        std::snprintf(conf, sizeof conf, " %.2f;", static_cast<double>(d.det.conf));
+        line.append(" ").append(d.label).append(conf);
+      }
+      std::printf("%s%s\n", line.c_str(), dets.empty() ? " nothing" : "");
+      data::draw_detections(img, draw, names);
+      data::write_image_atomic(out / f.filename(), img);
     } catch (const std::exception& e) {
-      std::fprintf(stderr, "%s\n", e.what());
-      continue;
+      std::fprintf(stderr, "personalize detect: %s: skipped: %s\n", f.string().c_str(), e.what());
+      skipped.push_back(f.string());
     }
-    const auto dets = p.detect(img, a.conf, a.iou, a.use_coarse);
-    // Personal names after the coarse names: class id nc + fine.
-    std::vector<std::string> names = model.names;
-    for (const auto& s : store.instances) {
-      if (names.size() <= model.names.size() + s.fine) names.resize(model.names.size() + s.fine + 1);
-      names[model.names.size() + s.fine] = s.name;
-    }
-    std::vector<nn::Detection> draw;
-    std::printf("%s:", f.filename().string().c_str());
-    for (const auto& d : dets) {
-      nn::Detection x = d.det;
-      if (d.fine != pz::kNoFine) x.cls = static_cast<int>(model.names.size()) + d.fine;
-      draw.push_back(x);
-      std::printf(" %s %.2f;", d.label.c_str(), static_cast<double>(d.det.conf));
-    }
-    std::printf("%s\n", dets.empty() ? " nothing" : "");
-    data::draw_detections(img, draw, names);
-    const fs::path dst = out / f.filename();
-    if (!cv::imwrite(dst.string(), img)) throw std::runtime_error("cannot write " + dst.string());
   }
   std::printf("Results saved to %s\n", out.string().c_str());
+  if (!skipped.empty()) {
+    std::fprintf(stderr, "personalize detect: %zu of %zu images skipped\n", skipped.size(), files.size());
+    if (skipped.size() == files.size()) throw std::runtime_error("personalize detect: no image could be processed");
+  }
 }
 
 void common(CLI::App* cmd, PersonalizeArgs& a) {

@@ -1,8 +1,11 @@
-// `auxft train`: YOLOv8 + AuXFT Translator training (train/trainer.h).
+// `auxft train`: YOLOv8 + AuXFT Translator training (train/trainer.h); the
+// options are the rows of train/train_options.def.
 #include <cmath>
 #include <cstdio>
+#include <memory>
 #include <set>
 #include <string>
+#include <variant>
 
 #include "apps/command.h"
 #include "train/trainer.h"
@@ -39,52 +42,52 @@ std::set<std::string> given_options(const CLI::App& cmd) {
   return given;
 }
 
+CLI::Validator validator_for(const train::OptionCheck& c) {
+  switch (c.kind) {
+    case train::OptionCheck::kExistingFile: return CLI::ExistingFile;
+    case train::OptionCheck::kRange:
+      return CLI::Range(static_cast<int64_t>(c.min), static_cast<int64_t>(c.max));
+    case train::OptionCheck::kPositive: return CLI::PositiveNumber;
+    case train::OptionCheck::kThreadCount: return ThreadCount;
+    case train::OptionCheck::kFinite: return finite_number(c.min, c.min_allowed, c.max);
+    case train::OptionCheck::kChoices: return CLI::IsMember(c.choices);
+    case train::OptionCheck::kNone: break;
+  }
+  return CLI::Validator();
+}
+
+// One row of train/train_options.def on the command line, bound to o.
+void add_train_option(CLI::App& cmd, const std::shared_ptr<train::TrainOptions>& o,
+                      const train::TrainOptionInfo& info) {
+  const std::string name = std::string("--") + info.cli;
+  switch (info.cli_kind) {
+    case train::CliKind::kValue: {
+      CLI::Option* opt =
+          std::visit([&](auto field) { return cmd.add_option(name, (*o).*field, info.help); }, info.field);
+      if (info.has(train::kShowDefault)) opt->capture_default_str();
+      if (info.check.kind != train::OptionCheck::kNone) opt->check(validator_for(info.check));
+      return;
+    }
+    case train::CliKind::kFlag:
+      cmd.add_flag(name, (*o).*std::get<bool train::TrainOptions::*>(info.field), info.help);
+      return;
+    case train::CliKind::kOffFlag: {
+      bool train::TrainOptions::*field = std::get<bool train::TrainOptions::*>(info.field);
+      cmd.add_flag_function(name, [o, field](std::int64_t) { (*o).*field = false; }, info.help);
+      return;
+    }
+    case train::CliKind::kNegatedFlag:
+      cmd.add_flag("!" + name, (*o).*std::get<bool train::TrainOptions::*>(info.field), info.help);
+      return;
+  }
+}
+
 void setup(CLI::App& root) {
   auto o = std::make_shared<train::TrainOptions>();
-  auto no_distill = std::make_shared<bool>(false);
   CLI::App* cmd = root.add_subcommand("train", "Train a YOLOv8 detector with AuXFT feature distillation");
-  cmd->add_option("--data", o->data, "data.yaml (path, train, val, names); required unless --resume")
-      ->check(CLI::ExistingFile);
-  cmd->add_option("--oracle-cache", o->oracle_cache, "oracle feature cache made by `auxft cache-oracle`");
-  cmd->add_option("--weights", o->weights, "initial YOLOv8 weights (.safetensors); the class branch is not copied")
-      ->check(CLI::ExistingFile);
-  cmd->add_option("--model", o->model_scale, "YOLOv8 scale")->capture_default_str()->check(CLI::IsMember({"n", "s", "m", "l", "x"}));
-  cmd->add_option("--translator", o->translator, "Translator variant")
-      ->capture_default_str()->check(CLI::IsMember({"1x1", "3x3", "5x5", "3x3-nonlinear"}));
-  cmd->add_option("--resample", o->resample, "spatial resampling rule: reference code or paper (rho/delta)")
-      ->capture_default_str()->check(CLI::IsMember({"reference", "paper"}));
-  cmd->add_flag("--no-distill", *no_distill, "train the detector alone (no Translator, no oracle)");
-  cmd->add_flag("--colmap", o->colmap, "also train the ColMap visualisation head");
-  cmd->add_option("--imgsz", o->imgsz, "square input size (multiple of 32; the oracle cache must match)")
-      ->capture_default_str()->check(CLI::Range(32, 4096));
-  cmd->add_option("--epochs", o->epochs, "epochs")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--batch", o->batch, "images per batch")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--workers", o->workers, "data loading threads")->capture_default_str()->check(ThreadCount);
-  cmd->add_option("--optimizer", o->optimizer, "adam (reference), adamw or sgd")
-      ->capture_default_str()->check(CLI::IsMember({"adam", "adamw", "sgd"}));
-  cmd->add_option("--lr", o->lr, "peak learning rate")->capture_default_str()->check(finite_number(0, false));
-  cmd->add_option("--weight-decay", o->weight_decay, "peak weight decay (scaled with lr)")
-      ->capture_default_str()->check(finite_number(0, true));
-  cmd->add_flag("--decay-norm-and-bias", o->decay_norm_and_bias, "decay BN weights and biases too (the reference's behaviour)");
-  cmd->add_option("--warmup-iters", o->warmup_iters, "linear warm-up iterations")->capture_default_str();
-  cmd->add_option("--ema", o->ema, "blend (reference 0.6/0.4 every 10 steps), model (ultralytics ModelEMA) or none")
-      ->capture_default_str()->check(CLI::IsMember({"blend", "model", "none"}));
-  cmd->add_option("--grad-clip", o->grad_clip, "max gradient norm (0 = off)")
-      ->capture_default_str()->check(finite_number(0, true));
-  cmd->add_option("--val-iou", o->val_iou, "NMS IoU for validation")->capture_default_str()->check(finite_number(0, true, 1));
-  cmd->add_option("--seed", o->seed, "random seed")->capture_default_str();
-  cmd->add_option("--out", o->out, "run directory (incremented: exp, exp2, ...)")->capture_default_str();
-  cmd->add_flag("--exist-ok", o->exist_ok, "reuse --out as it is");
-  cmd->add_flag("--resume", o->resume,
-                "continue the run in --out from its last completed epoch, with its args.yaml (options given "
-                "again must match it; only --workers may change)");
-  cmd->add_option("--max-batches", o->max_batches, "cap batches per epoch (0 = all)")->capture_default_str();
-  cmd->add_option("--val-period", o->val_period, "validate every k epochs (and after the last)")
-      ->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_flag("!--no-augment", o->augment, "disable flip and HSV augmentation");
-  cmd->callback([o, no_distill, cmd] {
+  for (const train::TrainOptionInfo& info : train::train_option_table()) add_train_option(*cmd, o, info);
+  cmd->callback([o, cmd] {
     train::TrainOptions opt = *o;
-    opt.distill = !*no_distill;
     if (!opt.resume && opt.data.empty()) throw CLI::RequiredError("--data (unless --resume)");
     opt.explicit_options = given_options(*cmd);
     train::train(opt);

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
+#include "util/atomic_file.h"
+
 namespace auxft::data {
 
 cv::Mat read_image(const std::string& path) {
@@ -83,6 +85,22 @@ void draw_detections(cv::Mat& img, const std::vector<nn::Detection>& dets, const
     const cv::Point org(p1.x, above ? p1.y - 2 : p1.y + ts.height + 2);
     cv::putText(img, label, org, cv::FONT_HERSHEY_SIMPLEX, fs, cv::Scalar(255, 255, 255), tf, cv::LINE_AA);
   }
+}
+
+std::filesystem::path write_image_atomic(const std::filesystem::path& dst, const cv::Mat& img) {
+  std::vector<uchar> bytes;
+  std::filesystem::path out = dst;
+  bool ok = false;
+  try {
+    ok = cv::imencode(dst.extension().string(), img, bytes);
+  } catch (const cv::Exception&) {  // no encoder for this extension
+  }
+  if (!ok) {
+    out.replace_extension(".jpg");
+    if (!cv::imencode(".jpg", img, bytes)) throw std::runtime_error("cannot encode " + out.string());
+  }
+  util::write_file_atomic(out, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+  return out;
 }
 
 }  // namespace auxft::data

@@ -3,6 +3,7 @@
 // (boxes with class names and scores).
 #pragma once
 
+#include <filesystem>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -22,6 +23,11 @@ Tensor image_to_tensor(const cv::Mat& bgr, DType dt = DType::f32);
 // Draws each detection (box in the image's pixel frame) with "name 0.87".
 // names[cls] if present, else "class<cls>".
 void draw_detections(cv::Mat& bgr, const std::vector<nn::Detection>& dets, const std::vector<std::string>& names);
+
+// Encodes `img` by dst's extension (as .jpg when OpenCV has no encoder for
+// it) and writes it atomically (util/atomic_file.h). Returns the path written.
+// Throws std::runtime_error naming the file.
+std::filesystem::path write_image_atomic(const std::filesystem::path& dst, const cv::Mat& img);
 
 // A stable colour per class (BGR).
 cv::Scalar class_color(int cls);

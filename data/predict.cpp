@@ -32,20 +32,6 @@ std::string summary_line(const std::vector<nn::Detection>& dets, const std::vect
   return s.empty() ? "(no detections)" : s;
 }
 
-// Writes the annotated image under its own name, or as .jpg when OpenCV
-// cannot encode that extension.
-void write_annotated(const std::filesystem::path& dst, const cv::Mat& img) {
-  bool ok = false;
-  try {
-    ok = cv::imwrite(dst.string(), img);
-  } catch (const cv::Exception&) {
-  }
-  if (ok) return;
-  std::filesystem::path jpg = dst;
-  jpg.replace_extension(".jpg");
-  if (!cv::imwrite(jpg.string(), img)) throw std::runtime_error("cannot write " + jpg.string());
-}
-
 struct PreparedInput {
   cv::Mat img;  // as decoded (BGR)
   Tensor x;     // letterboxed network input [1, 3, H, W]
@@ -102,7 +88,7 @@ PredictSummary predict_files(nn::YoloV8& model, const std::vector<std::filesyste
     for (const auto& d : dets) txt += nn::yolo_txt_line(d, img.rows, img.cols) + "\n";
     write_file_atomic(opt.out / "labels" / (files[i].stem().string() + ".txt"), txt);
     draw_detections(img, dets, opt.names);
-    write_annotated(opt.out / files[i].filename(), img);
+    write_image_atomic(opt.out / files[i].filename(), img);
     if (!opt.save_raw.empty()) {
       std::filesystem::path raw = opt.save_raw;
       if (files.size() > 1)

@@ -1,8 +1,6 @@
 // Conv = SiLU(BN(conv2d(x))) (see nn/conv.h).
 #include "nn/conv.h"
 
-#include "core/autograd/tape.h"
-
 namespace auxft::nn {
 
 Conv::Conv(int64_t c1, int64_t c2, int64_t k, int64_t stride, Generator* gen) {
@@ -10,8 +8,7 @@ Conv::Conv(int64_t c1, int64_t c2, int64_t k, int64_t stride, Generator* gen) {
   bn = register_module("bn", std::make_shared<BatchNorm2d>(c2));
 }
 
-Tensor Conv::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor Conv::forward_impl(const Tensor& x) {
   return silu(bn->forward(conv->forward(x)));
 }
 

@@ -16,10 +16,12 @@ namespace auxft::nn {
 class Conv : public UnaryModule {
  public:
   Conv(int64_t c1, int64_t c2, int64_t k = 1, int64_t stride = 1, Generator* gen = nullptr);
-  Tensor forward(const Tensor& x) override;
 
   std::shared_ptr<Conv2d> conv;
   std::shared_ptr<BatchNorm2d> bn;
+
+ private:
+  Tensor forward_impl(const Tensor& x) override;
 };
 
 }  // namespace auxft::nn

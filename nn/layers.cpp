@@ -4,7 +4,6 @@
 #include <cmath>
 
 #include "core/autograd/grad_mode.h"
-#include "core/autograd/tape.h"
 
 namespace auxft::nn {
 
@@ -22,8 +21,7 @@ Conv2d::Conv2d(int64_t c1, int64_t c2, int64_t k, int64_t stride, int64_t paddin
   }
 }
 
-Tensor Conv2d::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor Conv2d::forward_impl(const Tensor& x) {
   return conv2d(x, weight, bias, params);
 }
 
@@ -40,21 +38,18 @@ BatchNorm2d::BatchNorm2d(int64_t c, double eps_, double momentum_) : eps(eps_), 
   register_buffer("num_batches_tracked", &num_batches_tracked);
 }
 
-Tensor BatchNorm2d::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor BatchNorm2d::forward_impl(const Tensor& x) {
   const bool training = is_training();
   Tensor y = batch_norm2d(x, weight, bias, running_mean, running_var, training, momentum, eps);
   if (training) num_batches_tracked.data<int64_t>()[0] += 1;
   return y;
 }
 
-Tensor Upsample::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor Upsample::forward_impl(const Tensor& x) {
   return upsample_nearest2d(x, scale_);
 }
 
-Tensor Concat::forward(const std::vector<Tensor>& xs) {
-  ModuleScope scope(name());
+Tensor Concat::forward_impl(const std::vector<Tensor>& xs) {
   return concat(xs, 1);
 }
 

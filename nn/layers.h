@@ -23,11 +23,13 @@ class Conv2d : public UnaryModule {
   // padding < 0 means "auto": k / 2 (ultralytics autopad, dilation 1).
   Conv2d(int64_t c1, int64_t c2, int64_t k, int64_t stride = 1, int64_t padding = -1, bool bias = false,
          Generator* gen = nullptr);
-  Tensor forward(const Tensor& x) override;
 
   Tensor weight;  // [c2, c1, k, k]
   Tensor bias;    // [c2] or undefined
   Conv2dParams params;
+
+ private:
+  Tensor forward_impl(const Tensor& x) override;
 };
 
 // BatchNorm2d with ultralytics' settings (eps 1e-3, momentum 0.03): training
@@ -36,28 +38,30 @@ class Conv2d : public UnaryModule {
 class BatchNorm2d : public UnaryModule {
  public:
   explicit BatchNorm2d(int64_t c, double eps = 1e-3, double momentum = 0.03);
-  Tensor forward(const Tensor& x) override;
 
   Tensor weight, bias;                    // gamma = 1, beta = 0
   Tensor running_mean, running_var;       // 0 and 1
   Tensor num_batches_tracked;             // i64 scalar, counts training forwards
   double eps, momentum;
+
+ private:
+  Tensor forward_impl(const Tensor& x) override;
 };
 
 // nn.Upsample(scale_factor=2, mode='nearest').
 class Upsample : public UnaryModule {
  public:
   explicit Upsample(int64_t scale = 2) : scale_(scale) {}
-  Tensor forward(const Tensor& x) override;
 
  private:
+  Tensor forward_impl(const Tensor& x) override;
   int64_t scale_;
 };
 
 // Concat along the channel dim, inputs in the yaml's `from` order.
-class Concat : public Module {
- public:
-  Tensor forward(const std::vector<Tensor>& xs);
+class Concat : public ForwardModule<Tensor(const std::vector<Tensor>&)> {
+ private:
+  Tensor forward_impl(const std::vector<Tensor>& xs) override;
 };
 
 }  // namespace auxft::nn

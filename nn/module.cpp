@@ -192,8 +192,7 @@ void Sequential::push_back(std::shared_ptr<UnaryModule> m) {
   register_module(std::to_string(items_.size() - 1), std::move(m));
 }
 
-Tensor Sequential::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor Sequential::forward_impl(const Tensor& x) {
   Tensor y = x;
   for (auto& m : items_) y = m->forward(y);
   return y;

@@ -14,8 +14,12 @@
 //  - Parameters are leaves; a trainable one has requires_grad set, a frozen one
 //    (Detect's DFL weight) does not. Buffers never require grad.
 //  - train(on) switches the whole subtree; forward code reads is_training().
-//  - Forward passes open a ModuleScope with the module's name, so tape dumps
-//    and errors name the module path ("model.2.cv1.conv").
+//  - Module call: a module with a forward derives from ForwardModule<Sig>,
+//    whose public non-virtual forward() opens the ModuleScope with the
+//    module's name and then runs the protected virtual forward_impl(). The
+//    body is reachable only through forward(), so every call, parent to
+//    child, is scoped and tape dumps and errors (AUXFT_TRACE=1) name the
+//    module path ("model.2.cv1.conv"). A root (empty name) adds no segment.
 #pragma once
 
 #include <cstdint>
@@ -24,6 +28,7 @@
 #include <utility>
 #include <vector>
 
+#include "core/autograd/tape.h"
 #include "core/tensor.h"
 
 namespace auxft::nn {
@@ -60,6 +65,10 @@ class Module {
 
   // Local name given by the parent ("0", "cv1", "bn"); empty for a root.
   const std::string& name() const { return name_; }
+  // This module's trace scope, for a container the owner walks itself instead
+  // of calling it (a ModuleList, or a Sequential whose every output it needs):
+  //   const ModuleScope in_list = cv2->enter_scope();
+  [[nodiscard]] ModuleScope enter_scope() const { return ModuleScope(name_); }
 
   // ---- mode ---------------------------------------------------------------
   void train(bool on = true);
@@ -121,12 +130,27 @@ class Module {
   std::vector<std::pair<std::string, std::shared_ptr<Module>>> children_;
 };
 
+// The module call (see the contract above). Sig is the forward signature,
+// e.g. Tensor(const Tensor&); a derived module overrides forward_impl only.
+template <typename Sig>
+class ForwardModule;
+
+template <typename R, typename... Args>
+class ForwardModule<R(Args...)> : public Module {
+ public:
+  R forward(Args... args) {
+    if (name().empty()) return forward_impl(std::forward<Args>(args)...);  // a root: no path segment
+    const ModuleScope scope(name());
+    return forward_impl(std::forward<Args>(args)...);
+  }
+
+ protected:
+  virtual R forward_impl(Args... args) = 0;
+};
+
 // A module mapping one tensor to one tensor (Conv, C2f, SPPF, ...), so that
 // Sequential can chain them.
-class UnaryModule : public Module {
- public:
-  virtual Tensor forward(const Tensor& x) = 0;
-};
+using UnaryModule = ForwardModule<Tensor(const Tensor&)>;
 
 // Children named "0", "1", ... of any kind (torch.nn.ModuleList); the owner
 // calls them. Used for the 23 layers of a YOLOv8 ("model.0" ... "model.22").
@@ -142,9 +166,9 @@ class Sequential : public UnaryModule {
   void push_back(std::shared_ptr<UnaryModule> m);
   size_t size() const { return items_.size(); }
   UnaryModule& operator[](size_t i) const { return *items_[i]; }
-  Tensor forward(const Tensor& x) override;
 
  private:
+  Tensor forward_impl(const Tensor& x) override;
   std::vector<std::shared_ptr<UnaryModule>> items_;
 };
 

@@ -71,7 +71,7 @@ Tensor Translator::channel_differential(int level, const Tensor& x) {
   return y;
 }
 
-std::array<Tensor, 3> Translator::forward(const std::vector<Tensor>& feats, std::array<int64_t, 2> grid) {
+std::array<Tensor, 3> Translator::forward_impl(const std::vector<Tensor>& feats, std::array<int64_t, 2> grid) {
   if (feats.size() != 3) shape_error("translator", "expects 3 maps (P3, P4, P5), got " + std::to_string(feats.size()));
   for (int l = 0; l < 3; ++l)
     if (feats[l].dim() != 4 || feats[l].size(1) != cfg_.in_channels[l])

@@ -49,15 +49,15 @@ struct Resampling {
 };
 Resampling resampling_for(ResampleRule rule, int level, int64_t in_size, int64_t out_size);
 
-class Translator : public Module {
+// forward(feats, grid): feats P3, P4, P5 [B, C_l, H_l, W_l]; grid: the
+// oracle's (h, w). Returns {R1, R2, R3}, each [B, oracle_dim, h, w].
+class Translator : public ForwardModule<std::array<Tensor, 3>(const std::vector<Tensor>&, std::array<int64_t, 2>)> {
  public:
   explicit Translator(const TranslatorConfig& cfg, Generator* gen = nullptr);
-  // feats: P3, P4, P5 [B, C_l, H_l, W_l]; grid: the oracle's (h, w).
-  // Returns {R1, R2, R3}, each [B, oracle_dim, h, w].
-  std::array<Tensor, 3> forward(const std::vector<Tensor>& feats, std::array<int64_t, 2> grid);
   const TranslatorConfig& config() const { return cfg_; }
 
  private:
+  std::array<Tensor, 3> forward_impl(const std::vector<Tensor>& feats, std::array<int64_t, 2> grid) override;
   Tensor channel_differential(int level, const Tensor& x);
   TranslatorConfig cfg_;
   std::array<std::shared_ptr<Conv2d>, 3> first_;   // fmap{1,2,3} or fmap1{1,2,3}

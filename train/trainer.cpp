@@ -1,7 +1,5 @@
 #include "train/trainer.h"
 
-#include <yaml-cpp/yaml.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -95,7 +93,7 @@ std::unique_ptr<Optimizer> make_optimizer(const std::string& kind, std::vector<P
   if (kind == "adam") return std::make_unique<Adam>(std::move(groups), AdamOptions{0.937, 0.999, 1e-8, false});
   if (kind == "adamw") return std::make_unique<Adam>(std::move(groups), AdamOptions{0.937, 0.999, 1e-8, true});
   if (kind == "sgd") return std::make_unique<Sgd>(std::move(groups), SgdOptions{0.937, true});
-  throw std::invalid_argument("train: unknown optimizer '" + kind + "' (want adam, adamw or sgd)");
+  throw std::logic_error("train: optimizer '" + kind + "' passed check_options");
 }
 
 std::vector<Tensor> all_params(const Optimizer& o) {
@@ -118,148 +116,6 @@ struct RunningMean {
   void add(double v) { sum += v; ++n; }
   double value() const { return n ? sum / static_cast<double>(n) : 0.0; }
 };
-
-std::string args_yaml_text(const TrainOptions& o) {
-  YAML::Emitter e;
-  e << YAML::BeginMap;
-  e << YAML::Key << "task" << YAML::Value << "detect" << YAML::Key << "mode" << YAML::Value << "train";
-  e << YAML::Key << "data" << YAML::Value << o.data << YAML::Key << "oracle_cache" << YAML::Value << o.oracle_cache;
-  e << YAML::Key << "weights" << YAML::Value << o.weights << YAML::Key << "model" << YAML::Value << ("yolov8" + o.model_scale);
-  e << YAML::Key << "translator" << YAML::Value << o.translator << YAML::Key << "resample" << YAML::Value << o.resample;
-  e << YAML::Key << "distill" << YAML::Value << o.distill << YAML::Key << "colmap" << YAML::Value << o.colmap;
-  e << YAML::Key << "imgsz" << YAML::Value << o.imgsz << YAML::Key << "epochs" << YAML::Value << o.epochs;
-  e << YAML::Key << "batch" << YAML::Value << o.batch << YAML::Key << "workers" << YAML::Value << o.workers;
-  e << YAML::Key << "optimizer" << YAML::Value << o.optimizer << YAML::Key << "lr0" << YAML::Value << o.lr;
-  e << YAML::Key << "weight_decay" << YAML::Value << o.weight_decay;
-  e << YAML::Key << "decay_norm_and_bias" << YAML::Value << o.decay_norm_and_bias;
-  e << YAML::Key << "warmup_iters" << YAML::Value << o.warmup_iters << YAML::Key << "ema" << YAML::Value << o.ema;
-  e << YAML::Key << "grad_clip" << YAML::Value << o.grad_clip << YAML::Key << "val_iou" << YAML::Value << o.val_iou;
-  e << YAML::Key << "seed" << YAML::Value << o.seed << YAML::Key << "augment" << YAML::Value << o.augment;
-  e << YAML::Key << "val_period" << YAML::Value << o.val_period;
-  e << YAML::Key << "max_batches" << YAML::Value << o.max_batches << YAML::Key << "save_dir" << YAML::Value << o.out;
-  e << YAML::EndMap;
-  return std::string(e.c_str()) + "\n";
-}
-
-// The options args.yaml records, by CLI name (without "--") and args.yaml key.
-struct ArgKey {
-  const char* cli;
-  const char* yaml;
-  bool is_path;
-};
-const ArgKey kArgKeys[] = {
-    {"data", "data", true}, {"oracle-cache", "oracle_cache", true}, {"weights", "weights", true},
-    {"model", "model", false}, {"translator", "translator", false}, {"resample", "resample", false},
-    {"no-distill", "distill", false}, {"colmap", "colmap", false}, {"imgsz", "imgsz", false},
-    {"epochs", "epochs", false}, {"batch", "batch", false}, {"workers", "workers", false},
-    {"optimizer", "optimizer", false}, {"lr", "lr0", false}, {"weight-decay", "weight_decay", false},
-    {"decay-norm-and-bias", "decay_norm_and_bias", false}, {"warmup-iters", "warmup_iters", false},
-    {"ema", "ema", false}, {"grad-clip", "grad_clip", false}, {"val-iou", "val_iou", false},
-    {"seed", "seed", false}, {"no-augment", "augment", false}, {"val-period", "val_period", false},
-    {"max-batches", "max_batches", false}};
-
-bool is_explicit(const TrainOptions& o, const std::string& cli) {
-  return !o.explicit_options || o.explicit_options->count(cli) > 0;
-}
-
-// Two args.yaml values; paths also match when they name the same file.
-bool same_arg(const std::string& a, const std::string& b, bool is_path) {
-  if (a == b) return true;
-  if (!is_path || a.empty() || b.empty()) return false;
-  std::error_code ec;
-  return fs::equivalent(a, b, ec) && !ec;
-}
-
-std::string shown(const std::string& v) { return v.empty() ? "''" : v; }
-
-// The run's options from its args.yaml, over `base` (keys an older args.yaml lacks keep base's value).
-TrainOptions options_from_args(const YAML::Node& y, const std::string& file, TrainOptions base) {
-  try {
-    auto get = [&](const char* key, auto& dst) {
-      if (y[key]) dst = y[key].as<std::remove_reference_t<decltype(dst)>>();
-    };
-    get("data", base.data);
-    get("oracle_cache", base.oracle_cache);
-    get("weights", base.weights);
-    std::string model;
-    get("model", model);
-    if (!model.empty()) {
-      if (model.rfind("yolov8", 0) != 0 || model.size() != 7)
-        throw std::runtime_error("model '" + model + "' is not yolov8n/s/m/l/x");
-      base.model_scale = model.substr(6);
-    }
-    get("translator", base.translator);
-    get("resample", base.resample);
-    get("distill", base.distill);
-    get("colmap", base.colmap);
-    get("imgsz", base.imgsz);
-    get("epochs", base.epochs);
-    get("batch", base.batch);
-    get("workers", base.workers);
-    get("optimizer", base.optimizer);
-    get("lr0", base.lr);
-    get("weight_decay", base.weight_decay);
-    get("decay_norm_and_bias", base.decay_norm_and_bias);
-    get("warmup_iters", base.warmup_iters);
-    get("ema", base.ema);
-    get("grad_clip", base.grad_clip);
-    get("val_iou", base.val_iou);
-    get("seed", base.seed);
-    get("augment", base.augment);
-    get("val_period", base.val_period);
-    get("max_batches", base.max_batches);
-  } catch (const std::exception& e) {
-    throw std::runtime_error(file + ": " + e.what());
-  }
-  return base;
-}
-
-// Bad values the CLI also refuses; API callers get the same check.
-void check_numeric_options(const TrainOptions& o) {
-  auto need = [](bool ok, const char* option, const char* want, double v) {
-    if (!ok) throw std::invalid_argument("train: " + std::string(option) + " must be " + want + ", got " + g17(v));
-  };
-  need(std::isfinite(o.lr) && o.lr > 0, "--lr", "a finite number > 0", o.lr);
-  need(std::isfinite(o.weight_decay) && o.weight_decay >= 0, "--weight-decay", "a finite number >= 0", o.weight_decay);
-  need(std::isfinite(o.grad_clip) && o.grad_clip >= 0, "--grad-clip", "a finite number >= 0", o.grad_clip);
-  need(std::isfinite(o.val_iou) && o.val_iou >= 0 && o.val_iou <= 1, "--val-iou", "in [0, 1]", o.val_iou);
-}
-
-}  // namespace
-
-void write_args_yaml(const std::string& path, const TrainOptions& o) { write_file_atomic(path, args_yaml_text(o)); }
-
-TrainOptions resume_options(const TrainOptions& given) {
-  const std::string file = (fs::path(given.out) / "args.yaml").string();
-  if (!fs::exists(file))
-    throw std::runtime_error("train --resume: " + file + " missing: " + given.out +
-                             " is not a run directory, or its run stopped before saving anything (start it again "
-                             "without --resume)");
-  YAML::Node saved;
-  try {
-    saved = YAML::LoadFile(file);
-  } catch (const YAML::Exception& e) {
-    throw std::runtime_error(file + ": " + e.what());
-  }
-  const YAML::Node now = YAML::Load(args_yaml_text(given));
-  std::string diffs;
-  for (const ArgKey& k : kArgKeys) {
-    if (!is_explicit(given, k.cli) || kResumeMayChange.count(k.cli) || !saved[k.yaml]) continue;
-    const std::string was = saved[k.yaml].Scalar(), is = now[k.yaml].Scalar();
-    if (!same_arg(was, is, k.is_path))
-      diffs += "\n  --" + std::string(k.cli) + ": the run has " + k.yaml + " " + shown(was) + ", now " + shown(is);
-  }
-  if (!diffs.empty())
-    throw std::runtime_error("train --resume: " + given.out + " continues with the options of " + file +
-                             ", but these differ:" + diffs +
-                             "\nOnly --workers may change on resume; to change the others start a new run (e.g. "
-                             "--weights <run>/weights/last.safetensors).");
-  TrainOptions r = options_from_args(saved, file, given);
-  if (is_explicit(given, "workers")) r.workers = given.workers;
-  return r;
-}
-
-namespace {
 
 class Run {
  public:
@@ -306,7 +162,7 @@ class Run {
 
 void Run::build_model() {
   nn::YoloV8Options yo;
-  yo.scale = opt_.model_scale.size() == 1 ? opt_.model_scale[0] : throw std::invalid_argument("train: model scale '" + opt_.model_scale + "': expected n, s, m, l or x");
+  yo.scale = opt_.model_scale[0];  // one of n, s, m, l, x (check_options)
   yo.nc = static_cast<int64_t>(yaml_.names.size());
   yo.seed = opt_.seed;
   model_.yolo = std::make_shared<nn::YoloV8>(yo);
@@ -684,7 +540,7 @@ void Run::validate(EpochSummary& s) {
 
 TrainResult Run::go() {
   if (opt_.resume) opt_ = resume_options(opt_);
-  check_numeric_options(opt_);
+  check_options(opt_);
   yaml_ = data::DataYaml::load(opt_.data);
   if (yaml_.names.empty()) throw std::runtime_error(opt_.data + ": no class names");
   if (opt_.distill && opt_.oracle_cache.empty())
@@ -700,7 +556,6 @@ TrainResult Run::go() {
   sched_ = WarmupCosine{opt_.warmup_iters, opt_.epochs * train_src_->batches_per_epoch(), 1e-6};
   if (opt_.ema == "blend") blend_ema_ = std::make_unique<BlendEma>(model_.yolo->state_dict());
   else if (opt_.ema == "model") model_ema_ = std::make_unique<ModelEma>(model_.yolo->state_dict());
-  else if (opt_.ema != "none") throw std::invalid_argument("train: unknown --ema '" + opt_.ema + "' (blend, model, none)");
 
   ResultsCsv csv(dir_ / "results.csv", kColumns);
   if (opt_.resume) {

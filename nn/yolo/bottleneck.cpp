@@ -1,8 +1,6 @@
 // Bottleneck (see nn/yolo/bottleneck.h).
 #include "nn/yolo/bottleneck.h"
 
-#include "core/autograd/tape.h"
-
 namespace auxft::nn {
 
 Bottleneck::Bottleneck(int64_t c1, int64_t c2, bool shortcut, std::array<int64_t, 2> k, double e,
@@ -13,8 +11,7 @@ Bottleneck::Bottleneck(int64_t c1, int64_t c2, bool shortcut, std::array<int64_t
   cv2 = register_module("cv2", std::make_shared<Conv>(c_, c2, k[1], 1, gen));
 }
 
-Tensor Bottleneck::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor Bottleneck::forward_impl(const Tensor& x) {
   Tensor y = cv2->forward(cv1->forward(x));
   return add ? auxft::add(x, y) : y;
 }

@@ -18,10 +18,12 @@ class Bottleneck : public UnaryModule {
  public:
   Bottleneck(int64_t c1, int64_t c2, bool shortcut = true, std::array<int64_t, 2> k = {3, 3}, double e = 0.5,
              Generator* gen = nullptr);
-  Tensor forward(const Tensor& x) override;
 
   std::shared_ptr<Conv> cv1, cv2;
   bool add;  // ultralytics' attribute name: shortcut && c1 == c2
+
+ private:
+  Tensor forward_impl(const Tensor& x) override;
 };
 
 }  // namespace auxft::nn

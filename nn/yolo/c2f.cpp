@@ -1,8 +1,6 @@
 // C2f (see nn/yolo/c2f.h).
 #include "nn/yolo/c2f.h"
 
-#include "core/autograd/tape.h"
-
 namespace auxft::nn {
 
 C2f::C2f(int64_t c1, int64_t c2, int64_t n, bool shortcut, double e, Generator* gen)
@@ -13,11 +11,11 @@ C2f::C2f(int64_t c1, int64_t c2, int64_t n, bool shortcut, double e, Generator* 
   for (int64_t i = 0; i < n; ++i) m->push_back(std::make_shared<Bottleneck>(c, c, shortcut, std::array<int64_t, 2>{3, 3}, 1.0, gen));
 }
 
-Tensor C2f::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor C2f::forward_impl(const Tensor& x) {
   std::vector<Tensor> y = split(cv1->forward(x), {c, c}, 1);
   {
-    ModuleScope ms(m->name());
+    // m is walked, not called: every Bottleneck output joins the concat.
+    const ModuleScope in_m = m->enter_scope();
     for (size_t i = 0; i < m->size(); ++i) y.push_back((*m)[i].forward(y.back()));
   }
   return cv2->forward(concat(y, 1));

@@ -21,11 +21,13 @@ namespace auxft::nn {
 class C2f : public UnaryModule {
  public:
   C2f(int64_t c1, int64_t c2, int64_t n = 1, bool shortcut = false, double e = 0.5, Generator* gen = nullptr);
-  Tensor forward(const Tensor& x) override;
 
   int64_t c;  // hidden channels
   std::shared_ptr<Conv> cv1, cv2;
   std::shared_ptr<Sequential> m;
+
+ private:
+  Tensor forward_impl(const Tensor& x) override;
 };
 
 }  // namespace auxft::nn

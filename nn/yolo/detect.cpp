@@ -18,8 +18,7 @@ DFL::DFL(int64_t reg_max_) : reg_max(reg_max_) {
   conv->weight.copy_(Tensor::from_vector(w, {1, reg_max, 1, 1}));
 }
 
-Tensor DFL::forward(const Tensor& box) {
-  ModuleScope scope(name());
+Tensor DFL::forward_impl(const Tensor& box) {
   const int64_t B = box.size(0), A = box.size(2);
   // [B, 4*reg_max, A] -> [B, 4, reg_max, A]: side-major bins, softmax over the bins.
   Tensor p = softmax(reshape(box, {B, 4, reg_max, A}), 2);
@@ -59,19 +58,19 @@ void Detect::bias_init() {
   }
 }
 
-Detect::Output Detect::forward(const std::vector<Tensor>& xs) {
-  ModuleScope scope(name());
+Detect::Output Detect::forward_impl(const std::vector<Tensor>& xs) {
   if (xs.size() != box_.size())
     shape_error("Detect", "expected " + std::to_string(box_.size()) + " inputs, got " + std::to_string(xs.size()));
   Output out;
   for (size_t i = 0; i < xs.size(); ++i) {
     Tensor b, c;
     {
-      ModuleScope s2("cv2");
+      // cv2 and cv3 are ModuleLists, walked here: their scope, then the level's Sequential.
+      const ModuleScope in_cv2 = cv2->enter_scope();
       b = box_[i]->forward(xs[i]);
     }
     {
-      ModuleScope s3("cv3");
+      const ModuleScope in_cv3 = cv3->enter_scope();
       c = cls_[i]->forward(xs[i]);
     }
     out.maps.push_back(concat({b, c}, 1));

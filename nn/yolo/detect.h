@@ -23,25 +23,29 @@
 namespace auxft::nn {
 
 // DFL: holds the fixed expectation weight as "conv.weight" [1, reg_max, 1, 1].
-class DFL : public Module {
+// forward: box [B, 4 * reg_max, A] -> distances [B, 4, A].
+class DFL : public UnaryModule {
  public:
   explicit DFL(int64_t reg_max = 16);
-  // box [B, 4 * reg_max, A] -> distances [B, 4, A]
-  Tensor forward(const Tensor& box);
 
   std::shared_ptr<Conv2d> conv;
   int64_t reg_max;
+
+ private:
+  Tensor forward_impl(const Tensor& box) override;
 };
 
-class Detect : public Module {
+struct DetectOutput {
+  std::vector<Tensor> maps;  // raw per-level maps (always)
+  Tensor y;                  // decoded [B, 4 + nc, A] (eval mode only)
+};
+
+// forward(xs): the per-level maps, and y in eval mode.
+class Detect : public ForwardModule<DetectOutput(const std::vector<Tensor>&)> {
  public:
+  using Output = DetectOutput;
   Detect(int64_t nc, const std::vector<int64_t>& ch, Generator* gen = nullptr);
 
-  struct Output {
-    std::vector<Tensor> maps;  // raw per-level maps (always)
-    Tensor y;                  // decoded [B, 4 + nc, A] (eval mode only)
-  };
-  Output forward(const std::vector<Tensor>& xs);
   // Decodes raw maps into y with the tape (used by forward in eval mode).
   Tensor decode(const std::vector<Tensor>& maps);
   // ultralytics' bias_init: box biases 1.0, class biases ln(5 / nc / (640 / s)^2).
@@ -57,6 +61,8 @@ class Detect : public Module {
   // Anchor cache, rebuilt when the level shapes or the dtype change.
   std::vector<std::array<int64_t, 2>> anchor_hw_;
   Tensor anchor_points_, anchor_strides_;  // [1, 2, A], [1, 1, A]
+
+  Output forward_impl(const std::vector<Tensor>& xs) override;
 };
 
 }  // namespace auxft::nn

@@ -14,12 +14,11 @@ SPPF::SPPF(int64_t c1, int64_t c2, int64_t k, Generator* gen) {
   pool.padding = {k / 2, k / 2};
 }
 
-Tensor SPPF::forward(const Tensor& x) {
-  ModuleScope scope(name());
+Tensor SPPF::forward_impl(const Tensor& x) {
   Tensor x1 = cv1->forward(x);
   Tensor y1, y2, y3;
   {
-    ModuleScope ms("m");
+    const ModuleScope pool_scope("m");  // ultralytics' stateless nn.MaxPool2d, not registered
     y1 = max_pool2d(x1, pool);
     y2 = max_pool2d(y1, pool);
     y3 = max_pool2d(y2, pool);

@@ -18,10 +18,12 @@ namespace auxft::nn {
 class SPPF : public UnaryModule {
  public:
   SPPF(int64_t c1, int64_t c2, int64_t k = 5, Generator* gen = nullptr);
-  Tensor forward(const Tensor& x) override;
 
   std::shared_ptr<Conv> cv1, cv2;
   Pool2dParams pool;
+
+ private:
+  Tensor forward_impl(const Tensor& x) override;
 };
 
 }  // namespace auxft::nn

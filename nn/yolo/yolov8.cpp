@@ -92,10 +92,10 @@ std::vector<int64_t> YoloV8::feature_channels() const {
   return {yolov8_channels(256, sc), yolov8_channels(512, sc), yolov8_channels(1024, sc)};
 }
 
-YoloV8Output YoloV8::forward(const Tensor& x) {
+YoloV8Output YoloV8::forward_impl(const Tensor& x) {
   if (x.dim() != 4 || x.size(1) != 3 || x.size(2) % 32 != 0 || x.size(3) % 32 != 0)
     shape_error("YoloV8", "input must be [B, 3, H, W] with H, W multiples of 32, got " + shape_str(x.shape()));
-  ModuleScope scope("model");
+  const ModuleScope in_model = model_->enter_scope();  // the 23 layers are "model.0" ... "model.22"
   Tensor y = l1_->forward(l0_->forward(x));
   y = l3_->forward(l2_->forward(y));
   const Tensor p3 = l4_->forward(y);                      // 4

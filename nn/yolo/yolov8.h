@@ -52,11 +52,10 @@ struct YoloV8Output {
   Tensor y;                   // eval mode: decoded [B, 4 + nc, A]
 };
 
-class YoloV8 : public Module {
+// forward(x): x [B, 3, H, W], H and W multiples of 32, RGB in [0, 1].
+class YoloV8 : public ForwardModule<YoloV8Output(const Tensor&)> {
  public:
   explicit YoloV8(const YoloV8Options& opt = {});
-  // x [B, 3, H, W], H and W multiples of 32, RGB in [0, 1].
-  YoloV8Output forward(const Tensor& x);
 
   const YoloV8Options& options() const { return opt_; }
   int64_t nc() const { return opt_.nc; }
@@ -73,6 +72,8 @@ class YoloV8 : public Module {
   std::shared_ptr<Upsample> l10_, l13_;
   std::shared_ptr<Concat> l11_, l14_, l17_, l20_;
   std::shared_ptr<Detect> l22_;
+
+  YoloV8Output forward_impl(const Tensor& x) override;
 };
 
 }  // namespace auxft::nn

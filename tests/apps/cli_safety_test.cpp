@@ -177,3 +177,43 @@ TEST(CliValues, ExportSummaryOfAFileWithoutAnOracleKey) {
 }
 
 }  // namespace
+
+// personalize detect on a folder: an image that cannot be used is named and
+// skipped, the others are processed, and a folder where nothing could be
+// processed is an error (it used to exit 0 with no output at all).
+TEST(CliPersonalize, DetectFolderNamesSkippedImagesAndFailsWhenNoneIsUsable) {
+  const fs::path dir = fresh_dir("personal_skip");
+  const fs::path weights = write_tiny_weights(dir), store = dir / "store.json";
+  write_image(dir / "enroll.jpg", 64, 48);
+  CliRun r = run_cli({"personalize", "enroll", "--model", weights.string(), "--store", store.string(), "--image",
+                      (dir / "enroll.jpg").string(), "--box", "8,8,40,40", "--name", "my thing", "--coarse", "0",
+                      "--features", "last", "--imgsz", "64"},
+                     dir);
+  ASSERT_EQ(r.code, 0) << r.output;
+  fs::create_directories(dir / "src");
+  write_image(dir / "src" / "a_good.jpg", 64, 48);
+  std::ofstream(dir / "src" / "b_corrupt.jpg") << "not a jpeg";
+  write_image(dir / "src" / "c_thin.png", 4000, 1);  // usable: the personalizer letterboxes it to a 1-pixel row
+  const fs::path out = dir / "out";
+  r = run_cli({"personalize", "detect", "--model", weights.string(), "--store", store.string(), "--source",
+               (dir / "src").string(), "--imgsz", "64", "--out", out.string()},
+              dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_EQ(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("b_corrupt.jpg: skipped:"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("1 of 3 images skipped"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::exists(out / "a_good.jpg")) << r.output;
+  EXPECT_TRUE(fs::exists(out / "c_thin.png")) << r.output;
+  EXPECT_FALSE(fs::exists(out / "b_corrupt.jpg"));
+
+  fs::create_directories(dir / "bad");
+  std::ofstream(dir / "bad" / "x.jpg") << "not a jpeg";
+  r = run_cli({"personalize", "detect", "--model", weights.string(), "--store", store.string(), "--source",
+               (dir / "bad").string(), "--imgsz", "64", "--out", (dir / "out_bad").string()},
+              dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find("x.jpg: skipped:"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("no image could be processed"), std::string::npos) << r.output;
+  fs::remove_all(dir);
+}
