@@ -22,6 +22,7 @@
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
 #include "data/predict.h"
+#include "util/run_dir.h"
 #include "nn/yolo/yolov8_io.h"
 
 namespace auxft::apps {
@@ -52,7 +53,7 @@ void run_detect(const DetectArgs& a) {
   opt.names = !a.names.empty() ? data::read_names_yaml(a.names) : loaded.names;
   for (auto c = static_cast<int64_t>(opt.names.size()); c < model.nc(); ++c) opt.names.push_back("class" + std::to_string(c));
   const auto files = data::list_sources(a.source);
-  opt.out = data::next_run_dir(a.out, a.exist_ok);
+  opt.out = util::increment_run_dir(a.out, a.exist_ok);
   std::printf("%s: %s nc=%lld, %zu image(s)\n", a.weights.c_str(), model.arch().c_str(),
               static_cast<long long>(model.nc()), files.size());
 

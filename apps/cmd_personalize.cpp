@@ -28,6 +28,7 @@
 #include "data/image.h"
 #include "data/labels.h"
 #include "data/predict.h"
+#include "util/run_dir.h"
 #include "personalize/personalizer.h"
 
 namespace auxft::apps {
@@ -104,7 +105,7 @@ void run_personal_detect(const PersonalizeArgs& a) {
   fo.pool = pz::parse_pool_mode(store.pool);
   pz::Personalizer p(model, fo, store, a.imgsz);
   const auto files = data::list_sources(a.source);
-  const fs::path out = data::next_run_dir(a.out, a.exist_ok);
+  const fs::path out = util::increment_run_dir(a.out, a.exist_ok);
   fs::create_directories(out);
   // Personal names after the coarse names: class id nc + fine.
   std::vector<std::string> names = model.names;

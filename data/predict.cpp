@@ -123,15 +123,6 @@ std::vector<std::filesystem::path> list_sources(const std::string& source) {
   return files;
 }
 
-std::filesystem::path next_run_dir(const std::filesystem::path& base, bool exist_ok) {
-  if (exist_ok || !std::filesystem::exists(base)) return base;
-  for (int n = 2;; ++n) {
-    std::filesystem::path p = base;
-    p += std::to_string(n);
-    if (!std::filesystem::exists(p)) return p;
-  }
-}
-
 std::vector<std::string> read_names_yaml(const std::string& path) {
   YAML::Node root;
   try {

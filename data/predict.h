@@ -44,8 +44,6 @@ PredictSummary predict_files(nn::YoloV8& model, const std::vector<std::filesyste
 // Throws std::runtime_error when there is nothing to process.
 std::vector<std::filesystem::path> list_sources(const std::string& source);
 
-// base if it does not exist (or exist_ok), else base2, base3, ... (ultralytics increment_path).
-std::filesystem::path next_run_dir(const std::filesystem::path& base, bool exist_ok);
 
 // Class names from a yaml file: a `names:` key (data.yaml) or the document
 // itself, a list or an {id: name} map.

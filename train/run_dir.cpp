@@ -9,15 +9,6 @@ namespace auxft::train {
 
 namespace fs = std::filesystem;
 
-fs::path increment_run_dir(const fs::path& base, bool exist_ok) {
-  if (exist_ok || !fs::exists(base)) return base;
-  for (int i = 2; i < 100000; ++i) {
-    fs::path p = base.parent_path() / (base.filename().string() + std::to_string(i));
-    if (!fs::exists(p)) return p;
-  }
-  throw std::runtime_error("run dir: no free name after " + base.string());
-}
-
 
 std::string format_g6(double v) {
   char buf[64];

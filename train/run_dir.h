@@ -11,12 +11,13 @@
 #include <vector>
 
 #include "util/atomic_file.h"
+#include "util/run_dir.h"
 
 namespace auxft::train {
 
 // "runs/train/exp" -> itself if absent (or exist_ok), else the first free
-// "runs/train/exp2", "exp3", ...
-std::filesystem::path increment_run_dir(const std::filesystem::path& base, bool exist_ok);
+// "runs/train/exp2", "exp3", ... (util/run_dir.h).
+using util::increment_run_dir;
 
 // Writes through a temp file + rename (util/atomic_file.h); throws on failure.
 using util::write_file_atomic;

@@ -168,7 +168,8 @@ TEST(OracleCacheSafety, ResourceErrorsWhileLoadingAreNotRecordedAsBadImages) {
   const std::string why = cache_error_of([&] { write_oracle_cache(c, f.cfg, f.images, f.oracle, opt); });
   expect_has(why, f.images[0].path);
   expect_has(why, "open");
-  for (const auto& e : read_manifest(c)["entries"]) EXPECT_FALSE(e.contains("error")) << e.dump();
+  const nlohmann::json m = read_manifest(c);  // a named copy: a range-for over a temporary's member dangles
+  for (const auto& e : m["entries"]) EXPECT_FALSE(e.contains("error")) << e.dump();
 }
 
 // An oracle that runs out of memory on every call.

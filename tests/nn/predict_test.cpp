@@ -14,6 +14,7 @@
 #include "data/image.h"
 #include "data/letterbox.h"
 #include "data/predict.h"
+#include "util/run_dir.h"
 
 namespace auxft::data {
 namespace {
@@ -120,7 +121,7 @@ TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
   opt.nms.max_det = 20;
   const fs::path base = fs::path(::testing::TempDir()) / "predict_runs" / "exp";
   fs::remove_all(base.parent_path());
-  opt.out = next_run_dir(base, false);
+  opt.out = util::increment_run_dir(base, false);
   EXPECT_EQ(opt.out, base);
   opt.save_raw = (opt.out / "raw.npy").string();
   opt.names = {"red", "blue"};  // class 2 falls back to class2
@@ -159,8 +160,8 @@ TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
   }
   EXPECT_FALSE(fs::exists(opt.out / "c_corrupt.jpg"));
   // A second run goes to exp2.
-  EXPECT_EQ(next_run_dir(base, false).filename(), "exp2");
-  EXPECT_EQ(next_run_dir(base, true), base);
+  EXPECT_EQ(util::increment_run_dir(base, false).filename(), "exp2");
+  EXPECT_EQ(util::increment_run_dir(base, true), base);
 }
 
 TEST(Predict, names_from_yaml_list_map_or_data_yaml) {
