@@ -18,6 +18,7 @@
 #include "nn/safetensors.h"
 #include "nn/yolo/yolov8.h"
 #include "nn/yolo/yolov8_io.h"
+#include "tests/support/temp_dirs.h"
 
 namespace {
 
@@ -60,6 +61,7 @@ fs::path fresh_dir(const std::string& name) {
   const fs::path d = fs::temp_directory_path() / ("auxft_cli_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(d);
   fs::create_directories(d);
+  auxft::testing::remove_at_exit(d);
   return d;
 }
 

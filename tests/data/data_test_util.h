@@ -10,6 +10,8 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
+#include "tests/support/temp_dirs.h"
+
 namespace auxft::data::testing {
 
 namespace fs = std::filesystem;
@@ -22,6 +24,7 @@ inline fs::path fresh_dir(const std::string& tag = "") {
                 std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
+  auxft::testing::remove_at_exit(p);
   return p;
 }
 

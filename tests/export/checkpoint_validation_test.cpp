@@ -5,6 +5,7 @@
 // what a metadata string asks for. Also: the export never replaces the
 // checkpoint it reads, nor another training checkpoint unless forced.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -21,6 +22,7 @@
 #include "nn/yolo/yolov8_io.h"
 #include "personalize/auxft_model.h"
 #include "tests/support/error_message.h"
+#include "tests/support/temp_dirs.h"
 
 namespace auxft::exporting {
 namespace {
@@ -57,9 +59,14 @@ const Checkpoint& valid_checkpoint() {
   return c;
 }
 
+// One folder per test process, removed when it exits (each test writes ~18 MB checkpoints).
 std::string temp_file(const std::string& name) {
-  const fs::path dir = fs::path(::testing::TempDir()) / "export_validation";
-  fs::create_directories(dir);
+  static const fs::path dir = [] {
+    const fs::path d = fs::path(::testing::TempDir()) / ("export_validation_" + std::to_string(::getpid()));
+    fs::create_directories(d);
+    auxft::testing::remove_at_exit(d);
+    return d;
+  }();
   return (dir / name).string();
 }
 

@@ -16,6 +16,7 @@
 #include "personalize/episodic.h"
 #include "personalize/image_input.h"
 #include "train/checkpoint.h"
+#include "tests/support/temp_dirs.h"
 
 namespace auxft::personalize {
 namespace {
@@ -31,6 +32,7 @@ const Fixture& fixture() {
   static const Fixture f = [] {
     Fixture r;
     const fs::path dir = fs::path(::testing::TempDir()) / ("pers_episodic_" + std::to_string(::getpid()));
+    auxft::testing::remove_at_exit(dir);
     data::SynthOptions so;
     so.out = (dir / "synth").string();
     so.quiet = true;

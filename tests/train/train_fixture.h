@@ -15,8 +15,10 @@
 #include <map>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include "core/random.h"
+#include "tests/support/temp_dirs.h"
 #include "data/oracle_cache.h"
 #include "nn/oracle.h"
 #include "train/trainer.h"
@@ -93,6 +95,7 @@ inline const TrainerFixture& trainer_fixture(int n, int imgsz = 224) {
   f.dir = std::filesystem::path(::testing::TempDir()) /
           ("trainer_fixture_" + std::to_string(n) + "_" + std::to_string(imgsz) + "_" + std::to_string(::getpid()));
   std::filesystem::remove_all(f.dir);
+  auxft::testing::remove_at_exit(f.dir);  // with its runs a fixture reaches ~0.7 GB
   f.yaml = make_shapes_dataset(f.dir / "data", n, 7);
   f.cache = cache_builtin_oracle(f.yaml, f.dir / "cache", imgsz);
   f.imgsz = imgsz;

@@ -1,0 +1,32 @@
+// Test folders removed when the test process exits: ctest starts one process
+// per test and the disk is shared, so no fixture may outlive its process.
+// Only the process that registered a folder removes it, so a fork()ed child
+// that exits normally never deletes its parent's folders.
+#pragma once
+
+#include <unistd.h>
+
+#include <filesystem>
+#include <system_error>
+#include <utility>
+#include <vector>
+
+namespace auxft::testing {
+
+inline void remove_at_exit(const std::filesystem::path& dir) {
+  struct Registry {
+    pid_t owner = ::getpid();
+    std::vector<std::filesystem::path> dirs;
+    ~Registry() {
+      if (::getpid() != owner) return;
+      for (const auto& d : dirs) {
+        std::error_code ec;
+        std::filesystem::remove_all(d, ec);
+      }
+    }
+  };
+  static Registry registry;
+  registry.dirs.push_back(dir);
+}
+
+}  // namespace auxft::testing
