@@ -43,7 +43,7 @@ find_package(Threads REQUIRED)
 add_subdirectory(util)
 add_subdirectory(core)
 # One static library per folder, each depending only on the ones before it.
-foreach(lib nn data train export personalize)
+foreach(lib data nn datasets oracle train export personalize)
   if(EXISTS ${PROJECT_SOURCE_DIR}/${lib}/CMakeLists.txt)
     add_subdirectory(${lib})
   endif()

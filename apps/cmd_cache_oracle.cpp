@@ -1,6 +1,6 @@
 // `auxft cache-oracle`: computes the oracle features of every image of a
 // YOLO dataset once, into the feature cache the Translator training reads
-// (data/oracle_cache.h, docs/oracle_cache.md). Resumable: run it again after
+// (oracle/oracle_cache.h, docs/oracle_cache.md). Resumable: run it again after
 // an interruption and it continues with the first unfinished shard; entries
 // whose checksum fails are recomputed. Exits non-zero on a transient failure
 // (out of memory: nothing recorded, run it again) and when every image failed.
@@ -12,8 +12,8 @@
 
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
-#include "data/oracle_cache.h"
-#include "nn/oracle.h"
+#include "oracle/oracle_cache.h"
+#include "oracle/oracle.h"
 
 namespace auxft::apps {
 namespace {

@@ -8,8 +8,8 @@
 #include <sstream>
 
 #include "apps/command.h"
-#include "data/openimages.h"
-#include "data/synth.h"
+#include "datasets/openimages.h"
+#include "datasets/synth.h"
 #include "data/yolo_dataset.h"
 
 namespace auxft::apps {

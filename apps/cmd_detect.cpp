@@ -21,7 +21,8 @@
 
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
-#include "data/predict.h"
+#include "data/names.h"
+#include "export/predict.h"
 #include "util/run_dir.h"
 #include "nn/yolo/yolov8_io.h"
 

@@ -19,8 +19,8 @@
 
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
-#include "data/eval_sets.h"
-#include "nn/oracle.h"
+#include "personalize/eval_sets.h"
+#include "oracle/oracle.h"
 #include "personalize/auxft_model.h"
 #include "personalize/episodic.h"
 #include "personalize/report.h"
@@ -144,7 +144,7 @@ void setup_eval(CLI::App& root) {
       ->capture_default_str();
   cmd->add_option("--root", a->root, "dataset folder (synth: the `auxft data synth --out` folder or its pod/)")
       ->required();
-  cmd->add_option("--meta", a->meta, "meta yaml with coarse_names/fine_names/idmap (default: see data/eval_sets.h)");
+  cmd->add_option("--meta", a->meta, "meta yaml with coarse_names/fine_names/idmap (default: see personalize/eval_sets.h)");
   cmd->add_option("--shots", a->shots, "support shots, comma list (1,5)")->capture_default_str();
   cmd->add_option("--episodes", a->episodes, "episodes (seeds 0..N-1)")->capture_default_str();
   cmd->add_option("--first-episode", a->first_episode, "first episode index")->capture_default_str();

@@ -27,7 +27,9 @@
 #include "core/kernels/parallel.h"
 #include "data/image.h"
 #include "data/labels.h"
-#include "data/predict.h"
+#include "data/names.h"
+#include "export/draw_detections.h"
+#include "export/predict.h"
 #include "util/run_dir.h"
 #include "personalize/personalizer.h"
 
@@ -130,7 +132,7 @@ void run_personal_detect(const PersonalizeArgs& a) {
         line.append(" ").append(d.label).append(conf);
       }
       std::printf("%s%s\n", line.c_str(), dets.empty() ? " nothing" : "");
-      data::draw_detections(img, draw, names);
+      exporting::draw_detections(img, draw, names);
       data::write_image_atomic(out / f.filename(), img);
     } catch (const std::exception& e) {
       std::fprintf(stderr, "personalize detect: %s: skipped: %s\n", f.string().c_str(), e.what());

@@ -3,7 +3,7 @@ add_executable(bench_core bench_core.cpp)
 target_link_libraries(bench_core PRIVATE auxft_core)
 # bench_oracle: DINOv2 ViT-S/14 images/s at 672 and the built-in oracle's ms/image.
 add_executable(bench_oracle bench_oracle.cpp)
-target_link_libraries(bench_oracle PRIVATE auxft_nn)
+target_link_libraries(bench_oracle PRIVATE auxft_oracle)
 # bench_yolo: YOLOv8 eval ms/image at 640 and train fwd+bwd ms/image at 672 x4, next to PyTorch.
 add_executable(bench_yolo bench_yolo.cpp)
 target_link_libraries(bench_yolo PRIVATE auxft_nn)

@@ -25,7 +25,7 @@
 #include "core/ops/ops.h"
 #include "core/random.h"
 #include "nn/dinov2.h"
-#include "nn/oracle_builtin.h"
+#include "oracle/oracle_builtin.h"
 
 namespace {
 

@@ -1,11 +1,9 @@
-# auxft_data: the only OpenCV user: decode, letterbox, augment, datasets,
-# OpenImages import, oracle cache, synthetic benchmark.
+# auxft_data: the training input pipeline: decode, labels, letterbox, augment,
+# YOLO datasets (data.yaml), the batch loader, image checks, file helpers.
+# OpenCV and yaml-cpp, no nn/ (docs/design.md).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(yaml-cpp REQUIRED)
-find_package(nlohmann_json 3 REQUIRED)
-file(GLOB_RECURSE AUXFT_DATA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+file(GLOB AUXFT_DATA_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(auxft_data STATIC ${AUXFT_DATA_SOURCES})
 target_include_directories(auxft_data PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(auxft_data PUBLIC auxft_core auxft_util auxft_nn ${OpenCV_LIBS} yaml-cpp nlohmann_json::nlohmann_json)
-# Where find_table() (data/remap.h) looks first for data/tables/* in a build tree.
-target_compile_definitions(auxft_data PRIVATE AUXFT_TABLES_DIR="${PROJECT_SOURCE_DIR}/data/tables")
+target_link_libraries(auxft_data PUBLIC auxft_core auxft_util ${OpenCV_LIBS} yaml-cpp)

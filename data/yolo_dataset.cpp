@@ -9,7 +9,7 @@
 #include <sstream>
 
 #include "data/image_check.h"
-#include "data/progress.h"
+#include "util/progress.h"
 
 namespace auxft::data {
 

@@ -10,7 +10,7 @@
 #include "export/checkpoint_model.h"
 #include "export/fold_bn.h"
 #include "nn/safetensors.h"
-#include "nn/sha256.h"
+#include "util/sha256.h"
 #include "util/parse.h"
 
 namespace auxft::exporting {
@@ -129,7 +129,7 @@ FoldedModel fold_checkpoint(const std::string& checkpoint) {
   m["resample"] = nn::to_string(info.resample);
   record_oracle(f.metadata, m);
   m["source"] = checkpoint;
-  m["source_sha256"] = nn::sha256_file(checkpoint);
+  m["source_sha256"] = util::sha256_file(checkpoint);
   return out;
 }
 

@@ -22,7 +22,7 @@
 #include <string>
 #include <vector>
 
-#include "data/eval_sets.h"
+#include "personalize/eval_sets.h"
 #include "nn/yolo/postprocess.h"
 #include "data/transforms.h"
 #include "personalize/features.h"

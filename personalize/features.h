@@ -20,7 +20,7 @@
 #include <vector>
 
 #include "core/tensor.h"
-#include "nn/oracle.h"
+#include "oracle/oracle.h"
 #include "nn/yolo/postprocess.h"
 #include "personalize/auxft_model.h"
 #include "personalize/ddfp.h"

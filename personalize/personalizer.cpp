@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <stdexcept>
 
-#include "nn/sha256.h"
+#include "util/sha256.h"
 #include "personalize/episodic.h"
 #include "personalize/image_input.h"
 
@@ -38,7 +38,7 @@ Personalizer::Personalizer(AuxftModel& model, const FeatureOptions& features, Pr
                            nn::Oracle* oracle)
     : model_(model), fx_(model, features, oracle), store_(store),
       imgsz_(imgsz > 0 ? imgsz : static_cast<int>(model.imgsz)) {
-  const std::string hash = nn::sha256_file(model.path);
+  const std::string hash = util::sha256_file(model.path);
   if (store_.instances.empty()) {
     store_.model_sha256 = hash;
     store_.features = to_string(features.kind);

@@ -2,4 +2,4 @@
 file(GLOB_RECURSE AUXFT_TRAIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(auxft_train STATIC ${AUXFT_TRAIN_SOURCES})
 target_include_directories(auxft_train PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(auxft_train PUBLIC auxft_core auxft_nn auxft_data)
+target_link_libraries(auxft_train PUBLIC auxft_core auxft_nn auxft_data auxft_oracle)

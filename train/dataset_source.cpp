@@ -7,7 +7,7 @@
 #include "data/loader.h"
 #include "data/yolo_dataset.h"
 #include "train/batch_source.h"
-#include "train/oracle_targets.h"
+#include "oracle/oracle_targets.h"
 #include "train/trainer.h"
 #include "util/threads.h"
 

@@ -1,6 +1,6 @@
 file(GLOB DATA_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(DATA_TEST_SOURCES)
   add_executable(data_tests ${DATA_TEST_SOURCES})
-  target_link_libraries(data_tests PRIVATE auxft_data auxft_gradcheck GTest::gtest_main)
+  target_link_libraries(data_tests PRIVATE auxft_data auxft_datasets auxft_oracle auxft_gradcheck GTest::gtest_main)
   gtest_discover_tests(data_tests PROPERTIES LABELS data ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 endif()

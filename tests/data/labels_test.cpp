@@ -4,7 +4,7 @@
 #include <gtest/gtest.h>
 
 #include "data/files.h"
-#include "data_test_util.h"
+#include "tests/support/data_test_util.h"
 
 namespace auxft::data {
 namespace {

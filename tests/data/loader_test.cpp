@@ -7,7 +7,7 @@
 #include <cmath>
 #include <cstring>
 
-#include "data_test_util.h"
+#include "tests/support/data_test_util.h"
 
 namespace auxft::data {
 namespace {

@@ -6,7 +6,7 @@
 #include <fstream>
 
 #include "core/npy.h"
-#include "data_test_util.h"
+#include "tests/support/data_test_util.h"
 #include "nn/dinov2.h"
 #include "nn/yolo/yolov8_io.h"
 #include "tests/support/error_message.h"

@@ -10,9 +10,9 @@
 
 #include "core/kernels/parallel.h"
 #include "data/loader.h"
-#include "data/synth.h"
-#include "data/synth_util.h"
-#include "data_test_util.h"
+#include "datasets/synth.h"
+#include "datasets/synth_util.h"
+#include "tests/support/data_test_util.h"
 #include "util/threads.h"
 #include "tests/support/error_message.h"
 

@@ -5,7 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "data/image_check.h"
-#include "data_test_util.h"
+#include "tests/support/data_test_util.h"
 
 namespace auxft::data {
 namespace {

@@ -16,7 +16,7 @@
 #include "export/export_model.h"
 #include "export/fold_bn.h"
 #include "nn/safetensors.h"
-#include "nn/sha256.h"
+#include "util/sha256.h"
 #include "nn/translator.h"
 #include "nn/yolo/yolov8.h"
 #include "nn/yolo/yolov8_io.h"
@@ -220,7 +220,7 @@ TEST(ExportValidation, FoldBatchNormChecksItsInputs) {
   EXPECT_NE(flat.find("p.conv.weight"), std::string::npos) << flat;
 }
 
-std::string sha(const std::string& p) { return nn::sha256_file(p); }
+std::string sha(const std::string& p) { return util::sha256_file(p); }
 
 TEST(ExportValidation, OutputEqualToTheWeightsIsRefused) {
   const std::string ckpt = write_checkpoint("same.safetensors");

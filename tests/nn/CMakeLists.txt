@@ -1,6 +1,6 @@
 file(GLOB NN_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(NN_TEST_SOURCES)
   add_executable(nn_tests ${NN_TEST_SOURCES})
-  target_link_libraries(nn_tests PRIVATE auxft_nn auxft_data auxft_gradcheck GTest::gtest_main)
+  target_link_libraries(nn_tests PRIVATE auxft_nn auxft_oracle auxft_gradcheck GTest::gtest_main)
   gtest_discover_tests(nn_tests PROPERTIES LABELS nn ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 endif()

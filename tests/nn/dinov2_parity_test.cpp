@@ -22,14 +22,16 @@
 
 #include "core/npy.h"
 #include "nn/dinov2.h"
-#include "nn/oracle.h"
+#include "oracle/oracle.h"
 #include "nn/safetensors.h"
-#include "nn/sha256.h"
+#include "util/sha256.h"
 
 namespace auxft::nn {
 namespace {
 
 namespace fs = std::filesystem;
+using util::sha256_file;
+using util::sha256_hex;
 
 // The reference outputs, made once per content of the script (the 672 forward
 // in PyTorch takes a while on 2 cores) under the test temp dir.

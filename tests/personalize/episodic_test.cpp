@@ -7,9 +7,9 @@
 
 #include <filesystem>
 
-#include "data/eval_sets.h"
+#include "personalize/eval_sets.h"
 #include "export/export_model.h"
-#include "data/synth.h"
+#include "datasets/synth.h"
 #include "nn/translator.h"
 #include "nn/yolo/yolov8.h"
 #include "personalize/auxft_model.h"

@@ -19,8 +19,8 @@
 
 #include "core/random.h"
 #include "tests/support/temp_dirs.h"
-#include "data/oracle_cache.h"
-#include "nn/oracle.h"
+#include "oracle/oracle_cache.h"
+#include "oracle/oracle.h"
 #include "train/trainer.h"
 
 namespace auxft::train::testing {

@@ -1,0 +1,6 @@
+file(GLOB DATASETS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(DATASETS_TEST_SOURCES)
+  add_executable(datasets_tests ${DATASETS_TEST_SOURCES})
+  target_link_libraries(datasets_tests PRIVATE auxft_datasets auxft_personalize auxft_gradcheck GTest::gtest_main)
+  gtest_discover_tests(datasets_tests PROPERTIES LABELS datasets ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
+endif()

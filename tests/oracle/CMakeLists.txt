@@ -1,0 +1,6 @@
+file(GLOB ORACLE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+if(ORACLE_TEST_SOURCES)
+  add_executable(oracle_tests ${ORACLE_TEST_SOURCES})
+  target_link_libraries(oracle_tests PRIVATE auxft_oracle auxft_gradcheck GTest::gtest_main)
+  gtest_discover_tests(oracle_tests PROPERTIES LABELS oracle ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
+endif()
