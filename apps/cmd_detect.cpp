@@ -13,7 +13,9 @@
 // float32 (xywh in input pixels, class probabilities: the ONNX export's
 // layout). An unreadable image, or one too thin to letterbox (4000x1), is
 // reported by name and skipped; the rest go on. The exit code is non-zero only
-// when no image at all could be processed.
+// when no image at all could be processed. The weights load through
+// exporting::load_detector (export/detector.h): YOLOv8 weights, a training
+// checkpoint or an `auxft export` file.
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -24,7 +26,6 @@
 #include "data/names.h"
 #include "export/predict.h"
 #include "util/run_dir.h"
-#include "nn/yolo/yolov8_io.h"
 
 namespace auxft::apps {
 namespace {
@@ -40,9 +41,8 @@ struct DetectArgs {
 
 void run_detect(const DetectArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
-  nn::LoadedYoloV8 loaded = nn::load_yolov8(a.weights);
-  nn::YoloV8& model = *loaded.model;
-  data::PredictOptions opt;
+  const std::unique_ptr<exporting::Detector> model = exporting::load_detector(a.weights);
+  exporting::PredictOptions opt;
   opt.imgsz = a.imgsz;
   opt.rect = a.rect;
   opt.nms.conf = a.conf;
@@ -51,14 +51,14 @@ void run_detect(const DetectArgs& a) {
   opt.nms.agnostic = a.agnostic;
   opt.save_raw = a.save_raw;
   // Names: --names, else the weights' metadata, else class<i>.
-  opt.names = !a.names.empty() ? data::read_names_yaml(a.names) : loaded.names;
-  for (auto c = static_cast<int64_t>(opt.names.size()); c < model.nc(); ++c) opt.names.push_back("class" + std::to_string(c));
-  const auto files = data::list_sources(a.source);
+  opt.names = !a.names.empty() ? data::read_names_yaml(a.names) : model->names();
+  exporting::fill_class_names(opt.names, model->nc());
+  const auto files = exporting::list_sources(a.source);
   opt.out = util::increment_run_dir(a.out, a.exist_ok);
-  std::printf("%s: %s nc=%lld, %zu image(s)\n", a.weights.c_str(), model.arch().c_str(),
-              static_cast<long long>(model.nc()), files.size());
+  std::printf("%s: %s nc=%lld, %zu image(s)\n", a.weights.c_str(), model->arch().c_str(),
+              static_cast<long long>(model->nc()), files.size());
 
-  const data::PredictSummary s = data::predict_files(model, files, opt);
+  const exporting::PredictSummary s = exporting::predict_files(*model, files, opt);
   if (s.done > 0)
     std::printf("Speed: %.1fms preprocess, %.1fms inference, %.1fms postprocess per image at shape (1, 3, %lld, %lld)\n",
                 s.ms_pre / s.done, s.ms_inf / s.done, s.ms_post / s.done, static_cast<long long>(s.last_h),

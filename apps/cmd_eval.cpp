@@ -18,10 +18,10 @@
 #include <vector>
 
 #include "apps/command.h"
+#include "export/detector.h"
 #include "core/kernels/parallel.h"
 #include "personalize/eval_sets.h"
 #include "oracle/oracle.h"
-#include "personalize/auxft_model.h"
 #include "personalize/episodic.h"
 #include "personalize/report.h"
 #include "util/parse.h"
@@ -53,8 +53,8 @@ void run_fewshot(const FewshotArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   std::vector<int> shot_list;  // checked before the (slow) model load
   for (const auto& s : split_list(a.shots)) shot_list.push_back(util::parse_int(s, "--shots"));
-  pz::AuxftModel model = pz::load_auxft_model(a.model);
-  const int imgsz = a.imgsz > 0 ? a.imgsz : static_cast<int>(model.imgsz);
+  const std::unique_ptr<exporting::Detector> model = exporting::load_detector(a.model);
+  const int imgsz = a.imgsz > 0 ? a.imgsz : static_cast<int>(model->imgsz());
   if (imgsz % 32 != 0) throw std::invalid_argument("--imgsz " + std::to_string(imgsz) + " must be a multiple of 32");
 
   data::EvalSetOptions so;
@@ -89,7 +89,7 @@ void run_fewshot(const FewshotArgs& a) {
     if (fo.kind == pz::FeatureKind::oracle_single && imgsz % oracle->info().patch != 0)
       throw std::invalid_argument("--features oracle-single: --imgsz " + std::to_string(imgsz) +
                                   " must be a multiple of the oracle patch " + std::to_string(oracle->info().patch));
-    pz::FeatureExtractor fx(model, fo, pz::needs_oracle(fo.kind) ? oracle.get() : nullptr);
+    pz::FeatureExtractor fx(*model, fo, pz::needs_oracle(fo.kind) ? oracle.get() : nullptr);
     pz::FeatureCache cache(fx, imgsz, pz::query_nms_options(), {a.square_boxes, a.expand_rate});  // shared by every row
     for (int shots : shot_list) {
       so.support = shots;
@@ -112,7 +112,7 @@ void run_fewshot(const FewshotArgs& a) {
         r.dim = fx.dim();
         r.summary = pz::run_episodes(set, cache, eo);
         r.peak_mib = pz::peak_rss_mib();
-        r.size_mb = 4.0 * static_cast<double>(model.num_parameters(fo.kind == pz::FeatureKind::auxft)) / 1e6;
+        r.size_mb = 4.0 * static_cast<double>(model->num_parameters(fo.kind == pz::FeatureKind::auxft)) / 1e6;
         if (pz::needs_oracle(fo.kind)) r.size_note = "+ oracle " + oracle->info().name;
         rows.push_back(std::move(r));
       }

@@ -26,7 +26,7 @@
 #include "export/checkpoint_model.h"
 #include "export/export_model.h"
 #include "export/onnx_writer.h"
-#include "personalize/auxft_model.h"
+#include "export/detector.h"
 
 namespace auxft::apps {
 namespace {
@@ -67,18 +67,17 @@ void run_export(const ExportArgs& a) {
   for (const char* k : {"arch", "nc", "imgsz", "strides", "translator", "resample", "oracle", "source_sha256"})
     std::printf("  %-13s %s\n", k, s.metadata.count(k) ? s.metadata.at(k).c_str() : "(not set)");  // an older export may lack a key
   if (!a.check) return;
-  personalize::AuxftModel ref = personalize::load_auxft_model(a.weights);
+  const std::unique_ptr<exporting::Detector> ref = exporting::load_detector(a.weights);
   exporting::LoadedFrozen fz = exporting::load_frozen(a.out);
   const int64_t S = util::parse_int64(util::lookup(s.metadata, "imgsz", s.out + ": metadata"), s.out + ": metadata 'imgsz'");
   Generator g(0);
   const Tensor x = Tensor::rand({1, 3, S, S}, g, 0.0, 1.0);
   NoGradGuard ng;
-  const nn::YoloV8Output y = ref.yolo->forward(x);
+  const exporting::DetectorOutput y = ref->forward(x, true);
   const exporting::FrozenOutput o = fz.model.run(x);
   std::printf("check at %lldx%lld: max |frozen - training graph| y %.3g", static_cast<long long>(S),
               static_cast<long long>(S), max_abs_diff(o.y, y.y));
-  if (ref.translator && o.r1.defined())
-    std::printf(", R1 %.3g", max_abs_diff(o.r1, ref.translator->forward(y.feats, ref.grid(S))[0]));
+  if (y.r1.defined() && o.r1.defined()) std::printf(", R1 %.3g", max_abs_diff(o.r1, y.r1));
   std::printf("\n");
 }
 

@@ -28,10 +28,11 @@
 #include "data/image.h"
 #include "data/labels.h"
 #include "data/names.h"
+#include "export/detector.h"
 #include "export/draw_detections.h"
 #include "export/predict.h"
-#include "util/run_dir.h"
 #include "personalize/personalizer.h"
+#include "util/run_dir.h"
 
 namespace auxft::apps {
 namespace {
@@ -78,7 +79,7 @@ std::vector<NamedBox> boxes_to_enroll(const PersonalizeArgs& a, const cv::Mat& i
 
 void run_enroll(const PersonalizeArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
-  pz::AuxftModel model = pz::load_auxft_model(a.model);
+  const std::unique_ptr<exporting::Detector> model = exporting::load_detector(a.model);
   const cv::Mat img = data::read_image(a.image);
   const std::vector<NamedBox> boxes = boxes_to_enroll(a, img);
   const std::optional<int> coarse = a.coarse >= 0 ? std::optional<int>(a.coarse) : std::nullopt;
@@ -91,8 +92,9 @@ void run_enroll(const PersonalizeArgs& a) {
   const pz::PrototypeStore store = pz::update_store(a.store, [&](pz::PrototypeStore& s) {
     pz::FeatureOptions fo;
     fo.kind = pz::parse_feature_kind(s.instances.empty() ? a.features : s.features);
-    pz::Personalizer p(model, fo, s, a.imgsz);
-    for (const NamedBox& b : boxes) report(p.enroll(img, b.box, b.name, coarse));
+    pz::Personalizer p(*model, fo, s, a.imgsz);
+    const exporting::NetworkInput in = exporting::prepare_input(img, p.input_options());
+    for (const NamedBox& b : boxes) report(p.enroll(in, b.box, b.name, coarse));
   });
   std::printf("%s: %zu instance(s), %s features, dim %lld\n", a.store.c_str(), store.instances.size(),
               store.features.c_str(), static_cast<long long>(store.dim));
@@ -100,32 +102,34 @@ void run_enroll(const PersonalizeArgs& a) {
 
 void run_personal_detect(const PersonalizeArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
-  pz::AuxftModel model = pz::load_auxft_model(a.model);
+  const std::unique_ptr<exporting::Detector> model = exporting::load_detector(a.model);
   pz::PrototypeStore store = pz::PrototypeStore::load(a.store);
   pz::FeatureOptions fo;
   fo.kind = pz::parse_feature_kind(store.features);
   fo.pool = pz::parse_pool_mode(store.pool);
-  pz::Personalizer p(model, fo, store, a.imgsz);
-  const auto files = data::list_sources(a.source);
+  pz::Personalizer p(*model, fo, store, a.imgsz);
+  const auto files = exporting::list_sources(a.source);
   const fs::path out = util::increment_run_dir(a.out, a.exist_ok);
   fs::create_directories(out);
   // Personal names after the coarse names: class id nc + fine.
-  std::vector<std::string> names = model.names;
+  const std::vector<std::string>& coarse_names = model->names();
+  std::vector<std::string> names = coarse_names;
   for (const auto& s : store.instances) {
-    if (names.size() <= model.names.size() + s.fine) names.resize(model.names.size() + s.fine + 1);
-    names[model.names.size() + s.fine] = s.name;
+    if (names.size() <= coarse_names.size() + s.fine) names.resize(coarse_names.size() + s.fine + 1);
+    names[coarse_names.size() + s.fine] = s.name;
   }
   std::vector<std::string> skipped;
   for (const fs::path& f : files) {
     // One bad image (unreadable, degenerate size) is reported by name and skipped, as `auxft detect` does.
     try {
+      // The predict pipeline with the AuXFT letterbox (export/predict.h), personal labels on top.
       cv::Mat img = data::read_image(f.string());
-      const auto dets = p.detect(img, a.conf, a.iou, a.use_coarse);
+      const auto dets = p.detect(exporting::prepare_input(img, p.input_options()), a.conf, a.iou, a.use_coarse);
       std::vector<nn::Detection> draw;
       std::string line = f.filename().string() + ":";
       for (const auto& d : dets) {
         nn::Detection x = d.det;
-        if (d.fine != pz::kNoFine) x.cls = static_cast<int>(model.names.size()) + d.fine;
+        if (d.fine != pz::kNoFine) x.cls = static_cast<int>(coarse_names.size()) + d.fine;
         draw.push_back(x);
         char conf[32];
         std::snprintf(conf, sizeof conf, " %.2f;", static_cast<double>(d.det.conf));

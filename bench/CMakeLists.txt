@@ -12,3 +12,6 @@ target_compile_definitions(bench_yolo PRIVATE AUXFT_SOURCE_DIR="${PROJECT_SOURCE
 add_executable(bench_train bench_train.cpp)
 target_link_libraries(bench_train PRIVATE auxft_train)
 target_compile_definitions(bench_train PRIVATE AUXFT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# bench_optimizer: Adam / AdamW / SGD step and EMA update ms on YOLOv8n's parameters.
+add_executable(bench_optimizer bench_optimizer.cpp)
+target_link_libraries(bench_optimizer PRIVATE auxft_train)

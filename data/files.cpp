@@ -1,9 +1,6 @@
 #include "data/files.h"
 
-#include <unistd.h>
-
 #include <algorithm>
-#include <atomic>
 #include <cctype>
 #include <fstream>
 #include <sstream>
@@ -30,53 +27,6 @@ std::string read_text_file(const fs::path& path) {
   return ss.str();
 }
 
-namespace {
-
-// A name that no other writer (thread or process) uses at the same time.
-fs::path temp_name(const fs::path& path) {
-  static std::atomic<uint64_t> counter{0};
-  // Built with append: GCC 12 warns falsely (-Wrestrict) on "." + std::string.
-  std::string name(1, '.');
-  name.append(path.filename().string()).append(".tmp.").append(std::to_string(::getpid()));
-  name.append(1, '.').append(std::to_string(counter.fetch_add(1)));
-  return path.parent_path() / name;
-}
-
-bool same_content(const fs::path& path, std::string_view content) {
-  std::error_code ec;
-  const auto size = fs::file_size(path, ec);
-  if (ec || size != content.size()) return false;
-  std::ifstream in(path, std::ios::binary);
-  std::string buf(content.size(), '\0');
-  in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-  return in.gcount() == static_cast<std::streamsize>(buf.size()) && buf == content;
-}
-
-}  // namespace
-
-bool write_file_atomic(const fs::path& path, std::string_view content) {
-  if (same_content(path, content)) return false;
-  if (path.has_parent_path()) fs::create_directories(path.parent_path());
-  const fs::path tmp = temp_name(path);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) data_error(tmp.string(), 0, "cannot create file");
-    out.write(content.data(), static_cast<std::streamsize>(content.size()));
-    out.flush();
-    if (!out) {
-      std::error_code ec;
-      fs::remove(tmp, ec);
-      data_error(tmp.string(), 0, "write failed (disk full?)");
-    }
-  }
-  try {
-    util::commit_file(tmp, path);
-  } catch (const std::exception& e) {
-    data_error(path.string(), 0, e.what());
-  }
-  return true;
-}
-
 PlaceMode parse_place_mode(const std::string& s) {
   if (s == "auto") return PlaceMode::kAuto;
   if (s == "hardlink") return PlaceMode::kHardlink;
@@ -95,7 +45,7 @@ Placed place_file(const fs::path& src, const fs::path& dst, PlaceMode mode) {
   if (!ec && dst_size == src_size) return Placed::kExisting;
 
   fs::create_directories(dst.parent_path());
-  const fs::path tmp = temp_name(dst);
+  const fs::path tmp = util::temp_path_for(dst);
   Placed how = Placed::kLinked;
   ec.clear();
   if (mode == PlaceMode::kSymlink) {

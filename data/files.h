@@ -1,14 +1,13 @@
-// File-system helpers shared by the dataset readers and writers: atomic
-// writes (temp file + rename, so a killed run never leaves half a file),
-// link-or-copy of images, image listing and the YOLO images -> labels path
-// substitution.
+// File-system helpers shared by the dataset readers and writers: the
+// DataError convention, link-or-copy of images (temp name + rename, so a
+// killed run never leaves half a file), image listing and the YOLO images ->
+// labels path substitution. Atomic writes of bytes are util/atomic_file.h.
 #pragma once
 
 #include <cstdint>
 #include <filesystem>
 #include <stdexcept>
 #include <string>
-#include <string_view>
 #include <vector>
 
 namespace auxft::data {
@@ -26,11 +25,6 @@ std::string where(const std::string& file, int64_t line);  // "file:line" or "fi
 
 // Reads a whole (small) file; throws DataError naming the file if it cannot.
 std::string read_text_file(const fs::path& path);
-
-// Writes `content` to `<path>.tmp.<pid>` in the same folder, then renames it
-// over `path`. Creates the parent folders. Returns false, writing nothing,
-// when the file already holds exactly this content (so re-runs are no-ops).
-bool write_file_atomic(const fs::path& path, std::string_view content);
 
 // How an image gets into an output dataset.
 enum class PlaceMode { kAuto, kHardlink, kSymlink, kCopy };  // kAuto: hardlink, else copy

@@ -1,39 +1,74 @@
 // Class-name lists from yaml (see data/names.h).
 #include "data/names.h"
 
-#include <stdexcept>
 #include <yaml-cpp/yaml.h>
 
+#include <map>
+
+#include "data/files.h"
+
 namespace auxft::data {
+
+namespace {
+
+int64_t line_of(const YAML::Node& node) { return node.Mark().line + 1; }
+
+std::string value_of(const YAML::Node& v, const std::string& file, const std::string& key) {
+  try {
+    return v.as<std::string>();
+  } catch (const YAML::Exception&) {
+    data_error(file, line_of(v), "'" + key + "': a class name must be a plain value");
+  }
+}
+
+int id_of(const YAML::Node& k, const std::string& file, const std::string& key) {
+  int id = -1;
+  if (!YAML::convert<int>::decode(k, id))
+    data_error(file, line_of(k), "'" + key + "': id '" + k.Scalar() + "' is not an integer");
+  if (id < 0) data_error(file, line_of(k), "'" + key + "': negative id " + std::to_string(id));
+  return id;
+}
+
+}  // namespace
+
+std::vector<std::string> parse_names(const YAML::Node& node, const std::string& file, const std::string& key) {
+  std::vector<std::string> names;
+  if (!node) return names;
+  if (node.IsSequence()) {
+    for (const auto& v : node) names.push_back(value_of(v, file, key));
+    return names;
+  }
+  if (!node.IsMap()) data_error(file, line_of(node), "'" + key + "' must be a list or a dict id: name");
+  std::map<int, std::string> by_id;
+  for (const auto& kv : node) {
+    const int id = id_of(kv.first, file, key);
+    if (!by_id.emplace(id, value_of(kv.second, file, key)).second)
+      data_error(file, line_of(kv.first), "'" + key + "': duplicate id " + std::to_string(id));
+  }
+  int expect = 0;
+  for (const auto& [id, name] : by_id) {
+    if (id != expect)
+      data_error(file, line_of(node), "'" + key + "': ids must be 0..N-1, " + std::to_string(expect) + " is missing");
+    names.push_back(name);
+    ++expect;
+  }
+  return names;
+}
 
 std::vector<std::string> read_names_yaml(const std::string& path) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
-  } catch (const std::exception& e) {
-    throw std::runtime_error("names file " + path + ": " + e.what());
-  }
-  const YAML::Node n = root.IsMap() && root["names"] ? root["names"] : root;
-  std::vector<std::string> names;
-  try {
-    if (n.IsSequence()) {
-      for (const auto& v : n) names.push_back(v.as<std::string>());
-    } else if (n.IsMap()) {
-      for (const auto& kv : n) {
-        const int id = kv.first.as<int>();
-        if (id < 0) throw std::runtime_error("negative class id");
-        if (static_cast<size_t>(id) >= names.size()) names.resize(static_cast<size_t>(id) + 1);
-        names[static_cast<size_t>(id)] = kv.second.as<std::string>();
-      }
-    } else {
-      throw std::runtime_error("expected a list or a map of class names (or a names: key)");
-    }
+  } catch (const YAML::BadFile&) {
+    data_error(path, 0, "cannot open names file");
   } catch (const YAML::Exception& e) {
-    throw std::runtime_error("names file " + path + ": " + e.what());
-  } catch (const std::runtime_error& e) {
-    throw std::runtime_error("names file " + path + ": " + e.what());
+    data_error(path, e.mark.line + 1, std::string("YAML syntax error: ") + e.msg);
   }
-  return names;
+  const YAML::Node& doc = root;  // const: looking a key up must not add it
+  const bool data_yaml = doc.IsMap() && doc["names"];
+  if (!data_yaml && !doc.IsSequence() && !doc.IsMap())
+    data_error(path, line_of(doc), "expected a list or a map of class names (or a names: key)");
+  return parse_names(data_yaml ? doc["names"] : doc, path, "names");
 }
 
 }  // namespace auxft::data

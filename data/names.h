@@ -1,13 +1,30 @@
-// Class names from a yaml file.
+// Class names from yaml: the one parser behind data.yaml's `names:` (and the
+// evaluation yamls' `coarse_names:` / `fine_names:`) and the --names files.
+//
+// The rule is ultralytics' check_class_names (nn/autobackend.py), which both
+// its dataset check and its predictor apply: a list, or an {id: name} map whose
+// ids are exactly 0..N-1 in any order ("N-class dataset requires class indices
+// 0-(N-1)"). A map with a gap ({0: person, 2: car}) is an error, not a list
+// with an empty name in it.
 #pragma once
 
 #include <string>
 #include <vector>
 
+namespace YAML {
+class Node;
+}
+
 namespace auxft::data {
 
-// Class names from a yaml file: a `names:` key (data.yaml) or the document
-// itself, a list or an {id: name} map.
+// The names in `node` (a list or a map, see above); an absent node gives an
+// empty list. Throws DataError "file:line: 'key': why" naming the bad
+// id or entry.
+std::vector<std::string> parse_names(const YAML::Node& node, const std::string& file, const std::string& key);
+
+// Class names from a yaml file: its `names:` key (a data.yaml) or the document
+// itself. Throws DataError naming the file (and line) when it cannot be read or
+// parsed, or breaks the rule above.
 std::vector<std::string> read_names_yaml(const std::string& path);
 
 }  // namespace auxft::data

@@ -9,40 +9,12 @@
 #include <sstream>
 
 #include "data/image_check.h"
+#include "data/names.h"
 #include "util/progress.h"
 
 namespace auxft::data {
 
 namespace {
-
-// `names:` as a dict {0: a, 1: b} (ids must be 0..N-1) or a list.
-std::vector<std::string> parse_names(const std::string& file, const YAML::Node& node, const char* key) {
-  std::vector<std::string> names;
-  if (!node) return names;
-  if (node.IsSequence()) {
-    for (const auto& n : node) names.push_back(n.as<std::string>());
-    return names;
-  }
-  if (!node.IsMap()) data_error(file, node.Mark().line + 1, std::string("'") + key + "' must be a list or a dict id: name");
-  std::map<int, std::string> by_id;
-  for (const auto& kv : node) {
-    int id = -1;
-    try {
-      id = kv.first.as<int>();
-    } catch (const YAML::Exception&) {
-      data_error(file, kv.first.Mark().line + 1, std::string("'") + key + "': id '" + kv.first.as<std::string>() + "' is not an integer");
-    }
-    if (id < 0 || !by_id.emplace(id, kv.second.as<std::string>()).second)
-      data_error(file, kv.first.Mark().line + 1, std::string("'") + key + "': bad or duplicate id " + std::to_string(id));
-  }
-  int expect = 0;
-  for (const auto& [id, name] : by_id) {
-    if (id != expect) data_error(file, 0, std::string("'") + key + "': ids must be 0..N-1, " + std::to_string(expect) + " is missing");
-    names.push_back(name);
-    ++expect;
-  }
-  return names;
-}
 
 // `idmap:` {fine_id: coarse_id}, checked entry by entry so that
 // idmap_vector() and the remapping can index by it: a key is a fine class id
@@ -140,9 +112,9 @@ DataYaml DataYaml::load(const std::string& path) {
     }
     for (const char* s : {"train", "val", "test"})
       if (y[s] && !y[s].IsNull()) d.splits[s] = parse_sources(path, y[s], d.root);
-    d.names = parse_names(path, y["names"], "names");
-    d.coarse_names = parse_names(path, y["coarse_names"], "coarse_names");
-    d.fine_names = parse_names(path, y["fine_names"], "fine_names");
+    d.names = parse_names(y["names"], path, "names");
+    d.coarse_names = parse_names(y["coarse_names"], path, "coarse_names");
+    d.fine_names = parse_names(y["fine_names"], path, "fine_names");
     if (d.names.empty() && !d.fine_names.empty()) d.names = d.fine_names;  // as the reference loaders do
   } catch (const YAML::Exception& e) {
     data_error(path, e.mark.line + 1, std::string("bad value: ") + e.msg);

@@ -17,6 +17,7 @@
 #include "data/labels.h"
 #include "datasets/openimages_output.h"
 #include "util/progress.h"
+#include "util/atomic_file.h"
 #include "datasets/remap.h"
 
 namespace auxft::data {
@@ -248,7 +249,7 @@ void place_images(const std::vector<Placement>& plan, const fs::path& split_dir,
       case Placed::kLinked: ++rep.linked; break;
       case Placed::kCopied: ++rep.copied; break;
     }
-    if (write_file_atomic(lbl_dir / (img.id + ".txt"), img.labels)) ++rep.labels_written;
+    if (util::write_file_if_changed(lbl_dir / (img.id + ".txt"), img.labels)) ++rep.labels_written;
     else ++rep.labels_unchanged;
     ++rep.images;
     for (int c : img.classes) ++rep.per_class[static_cast<size_t>(c)];
@@ -270,7 +271,7 @@ void write_left_out_lists(ImportOutput& output, const OpenImagesSplitReport& rep
     std::string text;
     for (const auto& line : *list) text.append(line).append(1, '\n');
     output.claim_file(rel);
-    write_file_atomic(output.dir() / rel, text);
+    util::write_file_if_changed(output.dir() / rel, text);
   }
 }
 
@@ -435,7 +436,7 @@ OpenImagesReport import_openimages(const OpenImagesOptions& opt) {
   }
   report.data_yaml = (out / "data.yaml").string();
   output.claim_file("data.yaml");
-  write_file_atomic(report.data_yaml, data_yaml_text(src, out, report.names, report.splits));
+  util::write_file_if_changed(report.data_yaml, data_yaml_text(src, out, report.names, report.splits));
   report.output_state = output_state_name(output.state());
   report.files_removed = output.files_removed();
   return report;

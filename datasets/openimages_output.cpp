@@ -1,13 +1,12 @@
 #include "datasets/openimages_output.h"
 
-#include <signal.h>
-
 #include <algorithm>
 #include <cctype>
-#include <cerrno>
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+
+#include "util/atomic_file.h"
 
 namespace auxft::data {
 
@@ -73,39 +72,10 @@ std::string describe_changes(const ImportInputs& was, const ImportInputs& now) {
   return join(why, "; ");
 }
 
-// The pid in a temp file name of either writer: util's "<name>.tmp.<pid>"
-// or data/files.h's ".<name>.tmp.<pid>.<n>"; -1 when it is not one.
-int64_t temp_file_pid(const std::string& name) {
-  const auto at = name.rfind(".tmp.");
-  if (at == std::string::npos) return -1;
-  int64_t pid = 0;
-  size_t i = at + 5, digits = 0;
-  for (; i < name.size() && std::isdigit(static_cast<unsigned char>(name[i])) && pid < (int64_t{1} << 40); ++i, ++digits)
-    pid = pid * 10 + (name[i] - '0');
-  if (digits == 0) return -1;
-  if (i == name.size()) return pid;
-  if (name[i] != '.' || i + 1 == name.size()) return -1;
-  for (++i; i < name.size(); ++i)
-    if (!std::isdigit(static_cast<unsigned char>(name[i]))) return -1;
-  return pid;
-}
-
 // Our own manifest's temp file, left by a kill before its first rename.
 bool is_manifest_temp(const std::string& name) {
   const std::string stem = std::string(kImportManifestName) + ".tmp.";
-  return temp_file_pid(name) >= 0 && (name.rfind(stem, 0) == 0 || name.rfind("." + stem, 0) == 0);
-}
-
-// Removes the temp files in dir (not recursive) whose writing process is gone.
-void remove_dead_temp_files(const fs::path& dir) {
-  std::error_code ec;
-  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
-    const int64_t pid = temp_file_pid(it->path().filename().string());
-    std::error_code st;
-    if (pid <= 0 || !it->is_regular_file(st)) continue;
-    if (::kill(static_cast<pid_t>(pid), 0) == 0 || errno == EPERM) continue;  // its writer still runs
-    fs::remove(it->path(), st);
-  }
+  return util::parse_temp_name(name, nullptr) && (name.rfind(stem, 0) == 0 || name.rfind("." + stem, 0) == 0);
 }
 
 // An earlier auxft (without the manifest) wrote data.yaml with this first line.
@@ -206,7 +176,7 @@ ImportOutput ImportOutput::claim(const fs::path& dir, const ImportInputs& inputs
   const fs::path manifest = dir / kImportManifestName;
   if (!fs::exists(manifest, ec)) {
     refuse_foreign_folder(dir);
-    remove_dead_temp_files(dir);  // a manifest temp of a run killed before its first rename
+    util::remove_stale_temp_files(dir);  // a manifest temp of a run killed before its first rename
     out.save();  // marks the folder as ours before anything else is written
     return out;
   }
@@ -214,10 +184,10 @@ ImportOutput ImportOutput::claim(const fs::path& dir, const ImportInputs& inputs
   earlier.dir_ = dir;
   earlier.load(manifest);
   // Temp files of a killed run of ours (their writer is gone).
-  remove_dead_temp_files(dir);
+  util::remove_stale_temp_files(dir);
   for (const char* s : kSplits)
     for (const fs::path sub : {fs::path(s), fs::path(s) / "images", fs::path(s) / "labels"})
-      remove_dead_temp_files(dir / sub);
+      util::remove_stale_temp_files(dir / sub);
   if (earlier.inputs_ == inputs) {
     earlier.state_ = OutputState::kResumed;
     return earlier;
@@ -285,7 +255,7 @@ void ImportOutput::save() {
                   {"files", files_},   {"images", images}};
   std::string text = j.dump(1) + "\n";
   if (text == saved_) return;
-  write_file_atomic(dir_ / kImportManifestName, text);
+  util::write_file_if_changed(dir_ / kImportManifestName, text);
   saved_ = std::move(text);
 }
 

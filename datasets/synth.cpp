@@ -13,6 +13,7 @@
 
 #include "data/files.h"
 #include "util/progress.h"
+#include "util/atomic_file.h"
 #include "datasets/synth_objects.h"
 #include "datasets/synth_scene.h"
 #include "datasets/synth_util.h"
@@ -73,7 +74,7 @@ std::string encode_jpeg(const cv::Mat& bgr) {
 }
 
 void write_bytes(const std::string& path, const std::string& bytes, std::atomic<int64_t>& written) {
-  if (write_file_atomic(path, bytes)) ++written;
+  if (util::write_file_if_changed(path, bytes)) ++written;
 }
 
 void write_jpeg(const std::string& path, const cv::Mat& bgr, std::atomic<int64_t>& written) {
@@ -178,7 +179,7 @@ void write_ground_truth(const std::string& path, const SynthOptions& opt, const 
     sj["boxes_per_class"] = s.per_class;
     j["splits"][s.split] = sj;
   }
-  write_file_atomic(path, j.dump(2) + "\n");
+  util::write_file_if_changed(path, j.dump(2) + "\n");
 }
 
 }  // namespace
@@ -208,7 +209,7 @@ SynthReport generate_synth(const SynthOptions& opt) {
   for (int c = 0; c < static_cast<int>(synth_classes().size()); ++c)
     for (int d = 0; d < static_cast<int>(synth_classes()[static_cast<size_t>(c)].display_names.size()); ++d)
       desc += mid_of(c, d) + ",\"" + synth_classes()[static_cast<size_t>(c)].display_names[static_cast<size_t>(d)] + "\"\n";
-  if (write_file_atomic(oi + "/oidv6-class-descriptions.csv", desc)) ++written;
+  if (util::write_file_if_changed(oi + "/oidv6-class-descriptions.csv", desc)) ++written;
 
   struct SplitDef { const char* name; const char* csv; int count; };
   const SplitDef defs[] = {{"train", "oidv6-train-annotations-bbox.csv", sc.train},
@@ -249,7 +250,7 @@ SynthReport generate_synth(const SynthOptions& opt) {
       truth.distractor_rows += r.truth.distractor_rows;
       for (size_t c = 0; c < truth.per_class.size(); ++c) truth.per_class[c] += r.truth.per_class[c];
     }
-    if (write_file_atomic(oi + "/" + d.csv, csv)) ++written;
+    if (util::write_file_if_changed(oi + "/" + d.csv, csv)) ++written;
     rep.splits.push_back(std::move(truth));
   }
   write_ground_truth(oi + "/ground_truth.json", opt, rep);

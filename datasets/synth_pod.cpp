@@ -8,6 +8,7 @@
 #include "datasets/synth_objects.h"
 #include "datasets/synth_scene.h"
 #include "datasets/synth_util.h"
+#include "util/atomic_file.h"
 
 namespace auxft::data::synth {
 
@@ -154,7 +155,7 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
     for (int k = 0; k < kTrainPerInstance; ++k) stems.push_back(fine_name(f) + "_" + std::to_string(k));
     c2i[fine_name(f)] = stems;
   }
-  if (write_file_atomic(dir + "/class_to_images.json", c2i.dump(2) + "\n")) ++written;
+  if (util::write_file_if_changed(dir + "/class_to_images.json", c2i.dump(2) + "\n")) ++written;
 
   std::string y = "# POD-layout personalization set written by `auxft data synth` (seed " + std::to_string(opt.seed) +
                   ")\n# val folders: val, val_light, val_dark, val_crop, val_crop_light, val_crop_dark\n";
@@ -167,7 +168,7 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
   for (int f = 0; f < n_fine; ++f) y += "  " + std::to_string(f) + ": " + fine_name(f) + "\n";
   y += "idmap:\n";
   for (int f = 0; f < n_fine; ++f) y += "  " + std::to_string(f) + ": " + std::to_string(target_id_of(remap, f / kPersonal)) + "\n";
-  if (write_file_atomic(dir + "/data.yaml", y)) ++written;
+  if (util::write_file_if_changed(dir + "/data.yaml", y)) ++written;
 }
 
 }  // namespace auxft::data::synth

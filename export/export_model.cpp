@@ -9,37 +9,48 @@
 
 #include "export/checkpoint_model.h"
 #include "export/fold_bn.h"
+#include "nn/checkpoint.h"
 #include "nn/safetensors.h"
 #include "util/sha256.h"
-#include "util/parse.h"
 
 namespace auxft::exporting {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string meta_or(const Metadata& m, const std::string& k, const std::string& dflt) {
-  auto it = m.find(k);
-  return it == m.end() ? dflt : it->second;
-}
-
 // The oracle the model was distilled from: the name and weights hash in the
 // oracle cache's manifest when the cache is still there, else the cache path.
-void record_oracle(const Metadata& ckpt, Metadata& m) {
-  const std::string cache = meta_or(ckpt, "oracle_cache", "");
-  m["oracle"] = meta_or(ckpt, "oracle", cache.empty() ? "unknown" : cache);
+nn::OracleRecord exported_oracle(const nn::OracleRecord& trained) {
+  const std::string& cache = trained.cache;
+  nn::OracleRecord o;
+  o.name = !trained.name.empty() ? trained.name : cache.empty() ? "unknown" : cache;
   const fs::path manifest = fs::path(cache) / "manifest.json";
-  if (cache.empty() || !fs::exists(manifest)) return;
+  if (cache.empty() || !fs::exists(manifest)) return o;
   try {
     std::ifstream in(manifest);
     const nlohmann::json j = nlohmann::json::parse(in);
-    const auto& o = j.at("config").at("oracle");
-    m["oracle"] = o.at("name").get<std::string>();
-    m["oracle_weights_hash"] = o.value("weights_hash", "");
-    m["oracle_cache"] = cache;
+    const auto& oracle = j.at("config").at("oracle");
+    o.name = oracle.at("name").get<std::string>();
+    o.weights_hash = oracle.value("weights_hash", "");
+    o.cache = cache;  // (to_map writes the cache and the hash together)
   } catch (const std::exception&) {
     // An unreadable manifest leaves the cache path as the only record.
   }
+  return o;
+}
+
+// The metadata of the export of a loaded checkpoint.
+nn::CheckpointMeta exported_meta(const CheckpointModel& cm, const std::string& checkpoint) {
+  nn::CheckpointMeta m = cm.meta;
+  m.kind = nn::CheckpointKind::frozen;
+  m.version = nn::current_version(m.kind);
+  if (m.imgsz <= 0) m.imgsz = 640;
+  if (!cm.translator) m.translator = "none";
+  m.oracle = exported_oracle(cm.meta.oracle);
+  m.source = checkpoint;
+  m.source_sha256 = util::sha256_file(checkpoint);
+  m.epoch = -1;
+  return m;
 }
 
 // What gets exported of the loaded model: its own tensors (so every shape is
@@ -64,12 +75,6 @@ int64_t count_batchnorms(const nn::NamedTensors& state) {
   return n;
 }
 
-std::string joined_names(const std::vector<std::string>& names) {
-  std::string s;
-  for (const auto& n : names) s += (s.empty() ? "" : "\n") + n;
-  return s;
-}
-
 // True when `path` starts like a safetensors file whose metadata does not
 // mark it as an export: a training checkpoint, a weights file, a training
 // state. Only the header is read.
@@ -87,7 +92,8 @@ bool is_unexported_safetensors(const std::string& path) {
   const nlohmann::json j = nlohmann::json::parse(header, nullptr, false);
   if (!j.is_object()) return false;
   const auto meta = j.find("__metadata__");
-  const bool exported = meta != j.end() && meta->is_object() && meta->value("format", "") == "auxft-frozen-1";
+  const std::string frozen = std::string(nn::ckpt::kFrozenFormat) + "-";
+  const bool exported = meta != j.end() && meta->is_object() && meta->value(nn::ckpt::kFormat, "").rfind(frozen, 0) == 0;
   return !exported;
 }
 
@@ -108,34 +114,25 @@ void check_export_destination(const std::string& weights, const std::string& out
 
 FoldedModel fold_checkpoint(const std::string& checkpoint) {
   nn::SafetensorsFile f = nn::read_safetensors(checkpoint);
-  const CheckpointInfo info = checkpoint_info(f, checkpoint);
-  if (info.frozen) {  // already exported
-    check_frozen_tensors(f, info, checkpoint);
-    return {f.tensors, f.metadata, 0};
+  nn::MetadataMap metadata = f.metadata;
+  const nn::Checkpoint ckpt = nn::Checkpoint::from_file(std::move(f), checkpoint);
+  if (ckpt.meta.is_frozen()) {  // already exported
+    check_frozen_tensors(ckpt, checkpoint);
+    return {ckpt.tensors, std::move(metadata), 0};
   }
-  const CheckpointModel cm = load_checkpoint_model(f, checkpoint);
+  const CheckpointModel cm = load_checkpoint_model(ckpt, checkpoint);
   const nn::NamedTensors keep = exportable_tensors(cm);
   FoldedModel out;
   out.tensors = fold_batchnorm(keep);
   out.folded = count_batchnorms(keep);
-  Metadata& m = out.metadata;
-  m["format"] = "auxft-frozen-1";
-  m["arch"] = std::string("yolov8") + info.scale;
-  m["nc"] = std::to_string(info.nc);
-  m["names"] = joined_names(info.names);
-  m["imgsz"] = std::to_string(info.imgsz > 0 ? info.imgsz : 640);
-  m["strides"] = "8,16,32";
-  m["translator"] = cm.translator ? info.translator : "none";
-  m["resample"] = nn::to_string(info.resample);
-  record_oracle(f.metadata, m);
-  m["source"] = checkpoint;
-  m["source_sha256"] = util::sha256_file(checkpoint);
+  out.metadata = exported_meta(cm, checkpoint).to_map();
   return out;
 }
 
 FrozenGraph graph_from_folded(const FoldedModel& f) {
-  const int64_t nc = util::parse_int64(util::lookup(f.metadata, "nc", "export: folded metadata"), "export: folded metadata 'nc'");
-  return build_frozen_graph(f.tensors, nc, nn::parse_resample_rule(meta_or(f.metadata, "resample", "reference")));
+  const nn::CheckpointMeta meta = nn::CheckpointMeta::from_map(f.metadata, "export: folded metadata");
+  if (meta.nc == 0) throw std::runtime_error(std::string("export: folded metadata: no '") + nn::ckpt::kNc + "'");
+  return build_frozen_graph(f.tensors, meta.nc, meta.resample);
 }
 
 ExportSummary export_safetensors(const std::string& checkpoint, const std::string& out, bool force) {

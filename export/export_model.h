@@ -5,18 +5,20 @@
 // BatchNorm statistics, num_batches_tracked, the constant DFL weights
 // (decoded by plain loops), ColMap, and anything of the training state
 // (optimizer slots, EMA shadow live in last_state.safetensors and never get here).
-// Metadata ("format" = "auxft-frozen-1"): arch, nc, names (newline-separated),
-// imgsz, strides, translator, resample, oracle, source, source_sha256.
+// Metadata: an nn::CheckpointMeta of kind frozen ("format" = "auxft-frozen-1";
+// arch, nc, names (newline-separated), imgsz, strides, translator, resample,
+// oracle, source, source_sha256: nn/checkpoint_meta.h).
 #pragma once
 
 #include <map>
 #include <string>
 
 #include "export/frozen_model.h"
+#include "nn/checkpoint_meta.h"
 
 namespace auxft::exporting {
 
-using Metadata = std::map<std::string, std::string>;
+using Metadata = nn::MetadataMap;
 
 struct ExportSummary {
   std::string out;

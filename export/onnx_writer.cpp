@@ -179,6 +179,73 @@ Tensor resample_matrix(int64_t in, int64_t out, InterpMode mode, bool align_corn
   return r.view_as_shape({in, out});
 }
 
+namespace fz = nn::frozen;
+
+// One frozen node as ONNX nodes: writes the output name and shape.
+struct Emit {
+  OnnxGraph& o;
+  const fz::Node& n;
+  const std::vector<std::string>& in;  // input names, in node order
+  const std::vector<Shape>& sh;        // input shapes
+  std::array<int64_t, 2> grid;         // R1 grid
+  int& wcount;                         // initializer numbering (convs and resamples)
+  std::string y;
+  Shape s;
+
+  void operator()(const fz::Conv& c) {
+    const std::string base = n.name + "_" + std::to_string(wcount++);
+    std::vector<std::string> ins{in[0], o.init_tensor(base + ".weight", c.weight)};
+    if (c.bias.defined()) ins.push_back(o.init_tensor(base + ".bias", c.bias));
+    const int64_t k = c.weight.size(2);
+    y = o.node("Conv", ins,
+               {aints("kernel_shape", {k, k}), aints("strides", {c.stride, c.stride}),
+                aints("pads", {c.pad, c.pad, c.pad, c.pad})});
+    s = {1, c.weight.size(0), (s[2] + 2 * c.pad - k) / c.stride + 1, (s[3] + 2 * c.pad - k) / c.stride + 1};
+    if (c.act == fz::Act::silu) y = o.node("Mul", {y, o.node("Sigmoid", {y})});
+    if (c.act == fz::Act::relu) y = o.node("Relu", {y});
+  }
+  void operator()(const fz::MaxPool& m) {
+    y = o.node("MaxPool", {in[0]},
+               {aints("kernel_shape", {m.k, m.k}), aints("strides", {1, 1}), aints("pads", {m.k / 2, m.k / 2, m.k / 2, m.k / 2})});
+  }
+  void operator()(const fz::Upsample& u) {
+    const std::string scales = o.const_f32({4}, {1, 1, static_cast<float>(u.scale), static_cast<float>(u.scale)});
+    // torch's nearest x2: src = floor(dst / 2).
+    y = o.node("Resize", {in[0], o.const_f32({0}, {}), scales},
+               {astr("mode", "nearest"), astr("coordinate_transformation_mode", "asymmetric"), astr("nearest_mode", "floor")});
+    s[2] *= u.scale;
+    s[3] *= u.scale;
+  }
+  void operator()(const fz::Concat&) {
+    int64_t c = 0;
+    for (const Shape& x : sh) c += x[1];
+    y = o.node("Concat", in, {ai("axis", 1)});
+    s[1] = c;
+  }
+  void operator()(const fz::Slice& sl) {
+    y = o.node("Slice", {in[0], o.init_i64({sl.c0}), o.init_i64({sl.c0 + sl.len}), o.init_i64({1})});
+    s[1] = sl.len;
+  }
+  void operator()(const fz::Add&) { y = o.node("Add", {in[0], in[1]}); }
+  void operator()(const fz::Resample& r) {
+    if (s[2] == grid[0] && s[3] == grid[1]) {
+      y = in[0];
+      return;
+    }
+    const nn::Resampling rs = nn::resampling_for(r.rule, r.level, s[2], grid[0]);
+    // X [1,C,h,w] @ Aw^T (w, W') -> transpose -> @ Ah^T (h, H') -> transpose back.
+    const Tensor aw = resample_matrix(s[3], grid[1], rs.mode, rs.align_corners);
+    const Tensor ah = resample_matrix(s[2], grid[0], rs.mode, rs.align_corners);
+    const std::string base = n.name + "_" + std::to_string(wcount++);
+    std::string t = o.node("MatMul", {in[0], o.init_tensor(base + ".aw", aw)});
+    t = o.node("Transpose", {t}, {aints("perm", {0, 1, 3, 2})});
+    t = o.node("MatMul", {t, o.init_tensor(base + ".ah", ah)});
+    y = o.node("Transpose", {t}, {aints("perm", {0, 1, 3, 2})});
+    s[2] = grid[0];
+    s[3] = grid[1];
+  }
+};
+
 }  // namespace
 
 void write_onnx(const std::string& path, const FrozenGraph& g, int64_t H, int64_t W,
@@ -194,80 +261,16 @@ void write_onnx(const std::string& path, const FrozenGraph& g, int64_t H, int64_
   const std::array<int64_t, 2> grid{H / g.oracle_patch, W / g.oracle_patch};
   int wcount = 0;
   for (const Node& n : g.nodes) {
-    auto in = [&](size_t k) { return val[static_cast<size_t>(n.in[k])]; };
-    auto sh = [&](size_t k) -> const Shape& { return shape[static_cast<size_t>(n.in[k])]; };
-    std::string y;
-    Shape s = sh(0);
-    switch (n.op) {
-      case NodeOp::conv: {
-        const std::string base = n.name + "_" + std::to_string(wcount++);
-        std::vector<std::string> ins{in(0), o.init_tensor(base + ".weight", n.weight)};
-        if (n.bias.defined()) ins.push_back(o.init_tensor(base + ".bias", n.bias));
-        const int64_t k = n.weight.size(2);
-        y = o.node("Conv", ins,
-                   {aints("kernel_shape", {k, k}), aints("strides", {n.stride, n.stride}),
-                    aints("pads", {n.pad, n.pad, n.pad, n.pad})});
-        s = {1, n.weight.size(0), (s[2] + 2 * n.pad - k) / n.stride + 1, (s[3] + 2 * n.pad - k) / n.stride + 1};
-        if (n.act == Act::silu) y = o.node("Mul", {y, o.node("Sigmoid", {y})});
-        if (n.act == Act::relu) y = o.node("Relu", {y});
-        break;
-      }
-      case NodeOp::maxpool:
-        y = o.node("MaxPool", {in(0)},
-                   {aints("kernel_shape", {n.k, n.k}), aints("strides", {1, 1}), aints("pads", {n.k / 2, n.k / 2, n.k / 2, n.k / 2})});
-        break;
-      case NodeOp::upsample: {
-        const std::string scales = o.const_f32({4}, {1, 1, static_cast<float>(n.k), static_cast<float>(n.k)});
-        // torch's nearest x2: src = floor(dst / 2).
-        y = o.node("Resize", {in(0), o.const_f32({0}, {}), scales},
-                   {astr("mode", "nearest"), astr("coordinate_transformation_mode", "asymmetric"),
-                    astr("nearest_mode", "floor")});
-        s[2] *= n.k;
-        s[3] *= n.k;
-        break;
-      }
-      case NodeOp::concat: {
-        std::vector<std::string> ins;
-        int64_t c = 0;
-        for (size_t k = 0; k < n.in.size(); ++k) {
-          ins.push_back(in(k));
-          c += sh(k)[1];
-        }
-        y = o.node("Concat", ins, {ai("axis", 1)});
-        s[1] = c;
-        break;
-      }
-      case NodeOp::slice:
-        y = o.node("Slice", {in(0), o.init_i64({n.c0}), o.init_i64({n.c0 + n.len}), o.init_i64({1})});
-        s[1] = n.len;
-        break;
-      case NodeOp::add: y = o.node("Add", {in(0), in(1)}); break;
-      case NodeOp::resample: {
-        if (s[2] == grid[0] && s[3] == grid[1]) {
-          y = in(0);
-          break;
-        }
-        InterpMode mode = n.mode;
-        bool ac = n.align_corners;
-        if (n.k > 0) {
-          const nn::Resampling rs = nn::resampling_for(nn::ResampleRule::paper, static_cast<int>(n.k - 1), s[2], grid[0]);
-          mode = rs.mode;
-          ac = rs.align_corners;
-        }
-        // X [1,C,h,w] @ Aw^T (w, W') -> transpose -> @ Ah^T (h, H') -> transpose back.
-        const Tensor aw = resample_matrix(s[3], grid[1], mode, ac), ah = resample_matrix(s[2], grid[0], mode, ac);
-        const std::string base = n.name + "_" + std::to_string(wcount++);
-        std::string t = o.node("MatMul", {in(0), o.init_tensor(base + ".aw", aw)});
-        t = o.node("Transpose", {t}, {aints("perm", {0, 1, 3, 2})});
-        t = o.node("MatMul", {t, o.init_tensor(base + ".ah", ah)});
-        y = o.node("Transpose", {t}, {aints("perm", {0, 1, 3, 2})});
-        s[2] = grid[0];
-        s[3] = grid[1];
-        break;
-      }
+    std::vector<std::string> in;
+    std::vector<Shape> sh;
+    for (int v : n.in) {
+      in.push_back(val[static_cast<size_t>(v)]);
+      sh.push_back(shape[static_cast<size_t>(v)]);
     }
-    val[static_cast<size_t>(n.out)] = y;
-    shape[static_cast<size_t>(n.out)] = s;
+    Emit e{o, n, in, sh, grid, wcount, "", sh[0]};
+    std::visit(e, n.op);
+    val[static_cast<size_t>(n.out)] = e.y;
+    shape[static_cast<size_t>(n.out)] = e.s;
   }
 
   // Detect decode (ultralytics Detect._inference with export=True layout).

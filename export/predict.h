@@ -1,7 +1,16 @@
-// The detection pipeline behind `auxft detect` (ultralytics predict, spec 8
-// and ecosystem 1.9), as a library so it can be tested without the CLI:
-// per image, letterbox -> RGB /255 tensor -> eval forward under no-grad ->
-// NMS -> scale_boxes -> outputs:
+// The one predict pipeline over a Detector (export/detector.h):
+//   1. letterbox        prepare_input (export/predict_input.h)
+//   2. forward          Detector::forward, eval mode, no-grad
+//   3. NMS              select_detections (ultralytics non_max_suppression,
+//                       spec 8), optionally after zeroing the scores of the
+//                       classes not kept (eval fewshot --mask-extra)
+//   4. scale back       scale_to_image (export/predict_input.h)
+// predict_image runs all four. `auxft detect` runs it per file through
+// predict_files; `auxft personalize` and the episodic evaluation run the same
+// stages with the features pooled on the input-pixel boxes between 3 and 4
+// (personalize/features.h).
+//
+// predict_files (ultralytics predict, spec 8 and ecosystem 1.9), per image:
 //   <out>/<image file name>     the image with boxes, class names and scores
 //   <out>/labels/<stem>.txt     "class cx cy w h conf" rows, normalised
 //   raw .npy (optional)         the head output [1, 4 + nc, N] float32
@@ -14,10 +23,37 @@
 #include <string>
 #include <vector>
 
+#include "export/detector.h"
+#include "export/predict_input.h"
 #include "nn/yolo/postprocess.h"
-#include "nn/yolo/yolov8.h"
 
-namespace auxft::data {
+namespace auxft::exporting {
+
+struct PipelineOptions {
+  InputOptions input;             // letterbox style, imgsz, rect
+  nn::NmsOptions nms;             // conf 0.25, iou 0.7, max_det 300 by default
+  std::vector<int> keep_classes;  // before NMS, zero the scores of every other class; empty = keep all
+  bool with_r1 = false;           // also run the Translator (R1 in the output)
+};
+
+// Stage 3: y [1, 4 + nc, A] -> detections in input pixels (not clipped).
+std::vector<nn::Detection> select_detections(const Tensor& y, const nn::NmsOptions& nms,
+                                             const std::vector<int>& keep_classes = {});
+
+struct ImagePrediction {
+  NetworkInput input;                  // the letterboxed tensor and its geometry
+  DetectorOutput out;                  // y, feats (and r1 when asked)
+  std::vector<nn::Detection> on_input; // after NMS, in input pixels
+  std::vector<nn::Detection> dets;     // the same, in the image's pixels (clipped)
+  double ms_pre = 0, ms_inf = 0, ms_post = 0;  // letterbox, forward, NMS + scale back
+};
+
+// Stages 1-4 on one image (opt.input says how to letterbox). Throws
+// std::invalid_argument when the image cannot be letterboxed (empty, or a
+// side that scales to 0 pixels).
+ImagePrediction predict_image(Detector& det, const cv::Mat& bgr, const PipelineOptions& opt);
+// Stages 2-4 on an input prepared by prepare_input (ms_pre stays 0).
+ImagePrediction predict_input(Detector& det, NetworkInput input, const PipelineOptions& opt);
 
 struct PredictOptions {
   int imgsz = 640;
@@ -35,13 +71,13 @@ struct PredictSummary {
   int64_t last_h = 0, last_w = 0;             // network input shape of the last image
 };
 
-// Runs the model (switched to eval mode) on the files in order; progress lines
-// go to log (stdout by default), skipped files to stderr.
-PredictSummary predict_files(nn::YoloV8& model, const std::vector<std::filesystem::path>& files,
+// Runs the detector on the files in order with the ultralytics letterbox;
+// progress lines go to log (stdout by default), skipped files to stderr.
+PredictSummary predict_files(Detector& det, const std::vector<std::filesystem::path>& files,
                              const PredictOptions& opt, std::FILE* log = stdout);
 
 // An image file, or the image files of a folder (not recursive), sorted.
 // Throws std::runtime_error when there is nothing to process.
 std::vector<std::filesystem::path> list_sources(const std::string& source);
 
-}  // namespace auxft::data
+}  // namespace auxft::exporting

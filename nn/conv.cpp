@@ -1,6 +1,8 @@
 // Conv = SiLU(BN(conv2d(x))) (see nn/conv.h).
 #include "nn/conv.h"
 
+#include "nn/frozen/builder.h"
+
 namespace auxft::nn {
 
 Conv::Conv(int64_t c1, int64_t c2, int64_t k, int64_t stride, Generator* gen) {
@@ -10,6 +12,16 @@ Conv::Conv(int64_t c1, int64_t c2, int64_t k, int64_t stride, Generator* gen) {
 
 Tensor Conv::forward_impl(const Tensor& x) {
   return silu(bn->forward(conv->forward(x)));
+}
+
+int Conv::emit(frozen::Builder& b, int x) const {
+  frozen::Conv c;
+  c.weight = b.param("conv.weight", conv->weight.shape());
+  c.bias = b.param("conv.bias", {conv->weight.size(0)});  // the folded BatchNorm
+  c.stride = conv->params.stride[0];
+  c.pad = conv->params.padding[0];
+  c.act = frozen::Act::silu;
+  return b.add(std::move(c), {x});
 }
 
 }  // namespace auxft::nn

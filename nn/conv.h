@@ -13,9 +13,11 @@
 
 namespace auxft::nn {
 
-class Conv : public UnaryModule {
+class Conv : public UnaryModule, public FreezableUnary {
  public:
   Conv(int64_t c1, int64_t c2, int64_t k = 1, int64_t stride = 1, Generator* gen = nullptr);
+  // One conv node, BatchNorm folded (<path>.conv.weight, <path>.conv.bias), then SiLU.
+  int emit(frozen::Builder& b, int x) const override;
 
   std::shared_ptr<Conv2d> conv;
   std::shared_ptr<BatchNorm2d> bn;

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/autograd/grad_mode.h"
+#include "nn/frozen/builder.h"
 
 namespace auxft::nn {
 
@@ -23,6 +24,18 @@ Conv2d::Conv2d(int64_t c1, int64_t c2, int64_t k, int64_t stride, int64_t paddin
 
 Tensor Conv2d::forward_impl(const Tensor& x) {
   return conv2d(x, weight, bias, params);
+}
+
+int Conv2d::emit(frozen::Builder& b, int x) const { return emit(b, x, frozen::Act::none); }
+
+int Conv2d::emit(frozen::Builder& b, int x, frozen::Act act) const {
+  frozen::Conv c;
+  c.weight = b.param("weight", weight.shape());
+  if (bias.defined()) c.bias = b.param("bias", bias.shape());
+  c.stride = params.stride[0];
+  c.pad = params.padding[0];
+  c.act = act;
+  return b.add(std::move(c), {x});
 }
 
 BatchNorm2d::BatchNorm2d(int64_t c, double eps_, double momentum_) : eps(eps_), momentum(momentum_) {
@@ -49,8 +62,12 @@ Tensor Upsample::forward_impl(const Tensor& x) {
   return upsample_nearest2d(x, scale_);
 }
 
+int Upsample::emit(frozen::Builder& b, int x) const { return b.add(frozen::Upsample{scale_}, {x}); }
+
 Tensor Concat::forward_impl(const std::vector<Tensor>& xs) {
   return concat(xs, 1);
 }
+
+int Concat::emit(frozen::Builder& b, const std::vector<int>& xs) const { return b.add(frozen::Concat{}, xs); }
 
 }  // namespace auxft::nn

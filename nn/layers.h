@@ -18,11 +18,14 @@ namespace auxft::nn {
 // U(-1/sqrt(fan_in), +1/sqrt(fan_in)) for the weight and the bias.
 // gen == nullptr leaves the tensors uninitialised (for shape-only models,
 // e.g. parameter counting or a model about to be loaded from a file).
-class Conv2d : public UnaryModule {
+class Conv2d : public UnaryModule, public FreezableUnary {
  public:
   // padding < 0 means "auto": k / 2 (ultralytics autopad, dilation 1).
   Conv2d(int64_t c1, int64_t c2, int64_t k, int64_t stride = 1, int64_t padding = -1, bool bias = false,
          Generator* gen = nullptr);
+  // One conv node: <path>.weight [, <path>.bias], no activation / then `act`.
+  int emit(frozen::Builder& b, int x) const override;
+  int emit(frozen::Builder& b, int x, frozen::Act act) const;
 
   Tensor weight;  // [c2, c1, k, k]
   Tensor bias;    // [c2] or undefined
@@ -49,9 +52,10 @@ class BatchNorm2d : public UnaryModule {
 };
 
 // nn.Upsample(scale_factor=2, mode='nearest').
-class Upsample : public UnaryModule {
+class Upsample : public UnaryModule, public FreezableUnary {
  public:
   explicit Upsample(int64_t scale = 2) : scale_(scale) {}
+  int emit(frozen::Builder& b, int x) const override;
 
  private:
   Tensor forward_impl(const Tensor& x) override;
@@ -60,6 +64,9 @@ class Upsample : public UnaryModule {
 
 // Concat along the channel dim, inputs in the yaml's `from` order.
 class Concat : public ForwardModule<Tensor(const std::vector<Tensor>&)> {
+ public:
+  int emit(frozen::Builder& b, const std::vector<int>& xs) const;
+
  private:
   Tensor forward_impl(const std::vector<Tensor>& xs) override;
 };

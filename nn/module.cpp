@@ -8,6 +8,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "core/autograd/tape.h"
+#include "nn/frozen/builder.h"
 
 namespace auxft::nn {
 
@@ -196,6 +197,16 @@ Tensor Sequential::forward_impl(const Tensor& x) {
   Tensor y = x;
   for (auto& m : items_) y = m->forward(y);
   return y;
+}
+
+int Sequential::emit(frozen::Builder& b, int x) const {
+  for (const auto& m : items_) {
+    const auto* item = dynamic_cast<const FreezableUnary*>(m.get());
+    if (!item) throw std::logic_error("frozen graph: " + b.path() + "." + m->name() + " has no frozen form");
+    const frozen::Builder::Scope in_item = b.enter(m->name());
+    x = item->emit(b, x);
+  }
+  return x;
 }
 
 }  // namespace auxft::nn

@@ -33,6 +33,11 @@
 
 namespace auxft::nn {
 
+namespace frozen {
+class Builder;   // nn/frozen/builder.h
+enum class Act;  // nn/frozen/graph.h
+}
+
 using NamedTensor = std::pair<std::string, Tensor>;
 using NamedTensors = std::vector<NamedTensor>;
 
@@ -152,6 +157,17 @@ class ForwardModule<R(Args...)> : public Module {
 // Sequential can chain them.
 using UnaryModule = ForwardModule<Tensor(const Tensor&)>;
 
+// A unary module with a frozen form (nn/frozen/graph.h): emit() appends the
+// module's inference nodes (BatchNorm folded) reading value x and returns
+// the value it writes. It sits beside forward_impl in the module's file, so
+// the topology is written once. Called through frozen::Builder::emit, which
+// opens the module's path scope as forward() opens the trace scope.
+class FreezableUnary {
+ public:
+  virtual ~FreezableUnary() = default;
+  virtual int emit(frozen::Builder& b, int x) const = 0;
+};
+
 // Children named "0", "1", ... of any kind (torch.nn.ModuleList); the owner
 // calls them. Used for the 23 layers of a YOLOv8 ("model.0" ... "model.22").
 class ModuleList : public Module {
@@ -161,11 +177,13 @@ class ModuleList : public Module {
 };
 
 // Children named "0", "1", ... applied in order (torch.nn.Sequential).
-class Sequential : public UnaryModule {
+class Sequential : public UnaryModule, public FreezableUnary {
  public:
   void push_back(std::shared_ptr<UnaryModule> m);
   size_t size() const { return items_.size(); }
   UnaryModule& operator[](size_t i) const { return *items_[i]; }
+  // Emits the items in order; throws std::logic_error naming an item without a frozen form.
+  int emit(frozen::Builder& b, int x) const override;
 
  private:
   Tensor forward_impl(const Tensor& x) override;

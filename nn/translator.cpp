@@ -3,6 +3,7 @@
 #include <stdexcept>
 
 #include "core/autograd/tape.h"
+#include "nn/frozen/builder.h"
 
 namespace auxft::nn {
 
@@ -88,6 +89,21 @@ std::array<Tensor, 3> Translator::forward_impl(const std::vector<Tensor>& feats,
   Tensor r2 = add(r3, level_out[1]);
   Tensor r1 = add(r2, level_out[0]);
   return {r1, r2, r3};
+}
+
+int Translator::emit(frozen::Builder& b, const std::vector<int>& feats) const {
+  if (feats.size() != 3) shape_error("translator", "expects 3 maps (P3, P4, P5), got " + std::to_string(feats.size()));
+  // Levels P5, P4, P3 in this order: the node order exports have always had
+  // (the ONNX initializer numbering follows it); the levels are independent.
+  std::array<int, 3> level_out{};
+  for (int l = 2; l >= 0; --l) {
+    int c = 0;
+    if (second_[l]) c = b.emit(*second_[l], b.emit(*first_[l], feats[l], frozen::Act::relu));
+    else c = b.emit(*first_[l], feats[l]);
+    level_out[l] = b.add(frozen::Resample{cfg_.resample, l}, {c}, "resample" + std::to_string(l + 1));
+  }
+  const int r2 = b.add(frozen::Add{}, {level_out[2], level_out[1]}, "R2");  // R3 + S(C(P4)), as forward
+  return b.add(frozen::Add{}, {r2, level_out[0]}, "R1");
 }
 
 Tensor reconstruction_loss(const Tensor& pred, const Tensor& target) {

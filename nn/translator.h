@@ -55,6 +55,9 @@ class Translator : public ForwardModule<std::array<Tensor, 3>(const std::vector<
  public:
   explicit Translator(const TranslatorConfig& cfg, Generator* gen = nullptr);
   const TranslatorConfig& config() const { return cfg_; }
+  // R1 as frozen nodes over the values of P3, P4, P5 (the grid is the
+  // frozen graph's: input size / oracle patch). Returns R1's value.
+  int emit(frozen::Builder& b, const std::vector<int>& feats) const;
 
  private:
   std::array<Tensor, 3> forward_impl(const std::vector<Tensor>& feats, std::array<int64_t, 2> grid) override;

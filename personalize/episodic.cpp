@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 
+#include "data/image.h"
 #include "personalize/image_input.h"
 
 namespace auxft::personalize {
@@ -52,17 +53,17 @@ const ImageFeatures& FeatureCache::get(const data::Sample& s, bool as_support) {
   auto it = cache_.find(s.image);
   if (it != cache_.end() && (!as_support || has_support_[s.image])) return it->second;
   const auto t0 = Clock::now();
-  PreparedImage img = prepare_image(s.image, imgsz_);
+  const exporting::NetworkInput img = exporting::prepare_input(data::read_image(s.image), eval_input(imgsz_));
   ImageFeatures& f = cache_[s.image];
   f = ImageFeatures{};
-  f.lb = img.lb;
-  f.dets = fx_.run(img.x, nms_);
+  f.lb = img.geometry.lb;
+  f.dets = fx_.run(img, nms_).on_input;
   const double ms_pass = ms_since(t0);
   // Support: vectors on the GT boxes (the detector still runs, as the reference's support pass).
   const auto t1 = Clock::now();
   for (const data::Box& b : s.boxes) {
     f.gt_fine.push_back(b.cls);
-    const PixelBox c = label_to_canvas(b, img.lb);
+    const PixelBox c = label_to_canvas(b, img.geometry.lb);
     f.gt_canvas.push_back(gt_.square ? square_box(c, gt_.expand_rate) : c);
     if (as_support) {
       PixelBox box = f.gt_canvas.back();

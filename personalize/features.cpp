@@ -31,12 +31,12 @@ std::string to_string(FeatureKind k) {
 
 bool needs_oracle(FeatureKind k) { return k == FeatureKind::oracle_single || k == FeatureKind::oracle_multi; }
 
-FeatureExtractor::FeatureExtractor(AuxftModel& model, const FeatureOptions& opt, nn::Oracle* oracle)
+FeatureExtractor::FeatureExtractor(exporting::Detector& model, const FeatureOptions& opt, nn::Oracle* oracle)
     : model_(model), opt_(opt), oracle_(oracle) {
   if (needs_oracle(opt.kind) && !oracle)
     throw std::invalid_argument("features " + to_string(opt.kind) + ": needs an oracle (--oracle)");
   if (opt.kind == FeatureKind::auxft && !model.has_translator())
-    throw std::invalid_argument("features auxft: " + model.path + " has no Translator (fmap*) tensors");
+    throw std::invalid_argument("features auxft: " + model.path() + " has no Translator (fmap*) tensors");
   if (needs_oracle(opt.kind)) opt_.pool = PoolMode::mean;  // the reference's oracles always mean-pool
 }
 
@@ -53,36 +53,31 @@ int64_t FeatureExtractor::dim() const {
   return opt_.pool == PoolMode::mean_std ? 2 * d : d;
 }
 
-std::vector<nn::Detection> FeatureExtractor::run(const Tensor& x, const nn::NmsOptions& nms) {
+exporting::ImagePrediction FeatureExtractor::run(const exporting::NetworkInput& in, const nn::NmsOptions& nms) {
+  const Tensor& x = in.x;
   if (x.dim() != 4 || x.size(0) != 1 || x.size(1) != 3 || x.dtype() != DType::f32)
     throw std::invalid_argument("features: expected a float32 [1, 3, S, S] image, got " + shape_str(x.shape()));
   NoGradGuard ng;
-  x_ = x.is_contiguous() ? x : x.contiguous_copy();
-  ModelPass out = model_.forward(x_, opt_.kind == FeatureKind::auxft);
+  exporting::NetworkInput input = in;
+  if (!input.x.is_contiguous()) input.x = input.x.contiguous_copy();
+  exporting::PipelineOptions po;
+  po.nms = nms;
+  po.keep_classes = opt_.keep_classes;  // --mask-extra
+  po.with_r1 = opt_.kind == FeatureKind::auxft;
+  exporting::ImagePrediction p = exporting::predict_input(model_, std::move(input), po);
+  x_ = p.input.x;
   maps_.clear();
   auto keep = [&](const Tensor& t) { maps_.push_back(t.is_contiguous() ? t : t.contiguous_copy()); };
   switch (opt_.kind) {
-    case FeatureKind::auxft: keep(out.r1); break;
-    case FeatureKind::last: keep(out.feats[2]); break;
+    case FeatureKind::auxft: keep(p.out.r1); break;
+    case FeatureKind::last: keep(p.out.feats[2]); break;
     case FeatureKind::concat:
-      for (const Tensor& f : out.feats) keep(f);
+      for (const Tensor& f : p.out.feats) keep(f);
       break;
     case FeatureKind::oracle_single: keep(oracle_->compute(x_)); break;
     case FeatureKind::oracle_multi: break;  // per box, in vector()
   }
-  if (!opt_.keep_classes.empty()) {
-    // y [1, 4 + nc, A]: zero the class rows outside keep_classes.
-    Tensor y = out.y.is_contiguous() ? out.y : out.y.contiguous_copy();
-    const int64_t nc = y.size(1) - 4, A = y.size(2);
-    std::vector<bool> keep(static_cast<size_t>(nc), false);
-    for (int c : opt_.keep_classes)
-      if (c >= 0 && c < nc) keep[static_cast<size_t>(c)] = true;
-    float* p = y.data<float>();
-    for (int64_t c = 0; c < nc; ++c)
-      if (!keep[static_cast<size_t>(c)]) std::fill(p + (4 + c) * A, p + (5 + c) * A, 0.0f);
-    out.y = y;
-  }
-  return nn::non_max_suppression(out.y, nms).at(0);
+  return p;
 }
 
 std::vector<float> FeatureExtractor::vector(PixelBox& box) {

@@ -1,6 +1,7 @@
 // Per-image feature extraction for personalization (auxft.md §4.1-4.2):
-// one pass of the detector (and of what the chosen features need) over a
-// letterboxed image, then one DDFP vector per box.
+// one pass of the predict pipeline (export/predict.h: forward -> NMS ->
+// scale back) over a letterboxed image, plus what the chosen features need,
+// then one DDFP vector per box on the network input.
 //
 //   kind           map pooled by DDFP                         dim
 //   auxft          Translator R1 on the oracle grid           384
@@ -20,9 +21,10 @@
 #include <vector>
 
 #include "core/tensor.h"
-#include "oracle/oracle.h"
+#include "export/detector.h"
+#include "export/predict.h"
 #include "nn/yolo/postprocess.h"
-#include "personalize/auxft_model.h"
+#include "oracle/oracle.h"
 #include "personalize/ddfp.h"
 
 namespace auxft::personalize {
@@ -46,11 +48,13 @@ class FeatureExtractor {
  public:
   // oracle: required for the oracle kinds (not owned); the model must have a
   // Translator for auxft. Throws std::invalid_argument otherwise.
-  FeatureExtractor(AuxftModel& model, const FeatureOptions& opt, nn::Oracle* oracle = nullptr);
+  FeatureExtractor(exporting::Detector& model, const FeatureOptions& opt, nn::Oracle* oracle = nullptr);
 
-  // Runs the detector (+ Translator / oracle) on x [1, 3, S, S] float32 RGB
-  // in [0, 1]; returns the NMS detections in input pixels (not clipped).
-  std::vector<nn::Detection> run(const Tensor& x, const nn::NmsOptions& nms);
+  // Runs the pipeline's forward, NMS (after keep_classes) and scale back on
+  // the input (x [1, 3, S, S] float32 RGB in [0, 1]), with the Translator /
+  // oracle the kind needs. The boxes the vectors are pooled on are
+  // on_input (input pixels, not clipped).
+  exporting::ImagePrediction run(const exporting::NetworkInput& in, const nn::NmsOptions& nms);
   // The DDFP vector of a box of the last run. oracle-multi rounds the box
   // outward to whole pixels first, IN PLACE, as the reference does to the
   // boxes it later scores.
@@ -59,7 +63,7 @@ class FeatureExtractor {
   const FeatureOptions& options() const { return opt_; }
 
  private:
-  AuxftModel& model_;
+  exporting::Detector& model_;
   FeatureOptions opt_;
   nn::Oracle* oracle_;
   Tensor x_;                   // last input

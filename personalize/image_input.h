@@ -1,29 +1,20 @@
-// The AuXFT evaluation preprocessing of one image (auxft.md §6.2): read
-// (BGR), resize the long side to imgsz (INTER_AREA shrinking, INTER_LINEAR
-// enlarging), letterbox to imgsz x imgsz with 114 padding, RGB /255 CHW.
-// Plus the mappings between the canvas and the original image that
-// clean_predictions (§6.6) uses.
+// The AuXFT evaluation input (auxft.md §6.2) is the predict pipeline's
+// auxft_eval letterbox (export/predict_input.h): long side to imgsz
+// (INTER_AREA shrinking, INTER_LINEAR enlarging), letterboxed to
+// imgsz x imgsz with 114 padding, RGB /255 CHW. Here: its options, and the
+// maps between the canvas and the original image that clean_predictions
+// (§6.6) and enrolment use, on PixelBox.
 #pragma once
 
-#include <opencv2/core.hpp>
-
-#include <string>
-
-#include "core/tensor.h"
 #include "data/labels.h"
 #include "data/transforms.h"
+#include "export/predict_input.h"
 #include "personalize/ddfp.h"
 
 namespace auxft::personalize {
 
-struct PreparedImage {
-  cv::Mat original;       // BGR as read
-  Tensor x;               // [1, 3, imgsz, imgsz] float32
-  data::Letterbox lb;
-};
-
-PreparedImage prepare_image(const std::string& path, int imgsz);
-PreparedImage prepare_image(const cv::Mat& bgr, int imgsz);
+// {auxft_eval, imgsz}: what the personalizer and the episodic evaluation feed the detector.
+exporting::InputOptions eval_input(int imgsz);
 
 // A label box (normalised cx, cy, w, h of the original image) on the canvas,
 // in pixels, as the reference's xyxy(bboxes) * imgsz.

@@ -34,11 +34,11 @@ int best_matching_detection(const std::vector<nn::Detection>& dets, const PixelB
   return best;
 }
 
-Personalizer::Personalizer(AuxftModel& model, const FeatureOptions& features, PrototypeStore& store, int imgsz,
-                           nn::Oracle* oracle)
+Personalizer::Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store,
+                           int imgsz, nn::Oracle* oracle)
     : model_(model), fx_(model, features, oracle), store_(store),
-      imgsz_(imgsz > 0 ? imgsz : static_cast<int>(model.imgsz)) {
-  const std::string hash = util::sha256_file(model.path);
+      imgsz_(imgsz > 0 ? imgsz : static_cast<int>(model.imgsz())) {
+  const std::string hash = util::sha256_file(model.path());
   if (store_.instances.empty()) {
     store_.model_sha256 = hash;
     store_.features = to_string(features.kind);
@@ -48,22 +48,33 @@ Personalizer::Personalizer(AuxftModel& model, const FeatureOptions& features, Pr
   }
   if (store_.model_sha256 != hash)
     throw std::runtime_error("the prototype store was made with another model (sha256 " + store_.model_sha256 +
-                             "), not " + model.path + " (" + hash + "): its vectors do not apply");
+                             "), not " + model.path() + " (" + hash + "): its vectors do not apply");
   if (store_.features != to_string(features.kind) || store_.dim != fx_.dim())
     throw std::runtime_error("the prototype store holds " + store_.features + " features of dim " +
                              std::to_string(store_.dim) + ", not " + to_string(features.kind) + " (dim " +
                              std::to_string(fx_.dim()) + ")");
 }
 
-const StoreInstance& Personalizer::enroll(const cv::Mat& bgr, const PixelBox& box, const std::string& name,
-                                          std::optional<int> coarse) {
-  if (!(box.x1 > box.x0 && box.y1 > box.y0) || box.x1 < 0 || box.y1 < 0 || box.x0 > bgr.cols || box.y0 > bgr.rows)
+exporting::InputOptions Personalizer::input_options() const { return eval_input(imgsz_); }
+
+void Personalizer::check_input(const exporting::NetworkInput& in) const {
+  const exporting::InputGeometry& g = in.geometry;
+  if (g.style != exporting::InputStyle::auxft_eval || g.input_h != imgsz_ || g.input_w != imgsz_)
+    throw std::invalid_argument("personalize: the image must be prepared with input_options() (the AuXFT " +
+                                std::to_string(imgsz_) + "x" + std::to_string(imgsz_) + " letterbox), got a " +
+                                std::to_string(g.input_w) + "x" + std::to_string(g.input_h) + " input");
+}
+
+const StoreInstance& Personalizer::enroll(const exporting::NetworkInput& in, const PixelBox& box,
+                                          const std::string& name, std::optional<int> coarse) {
+  check_input(in);
+  const int64_t W = in.geometry.image_w, H = in.geometry.image_h;
+  if (!(box.x1 > box.x0 && box.y1 > box.y0) || box.x1 < 0 || box.y1 < 0 || box.x0 > W || box.y0 > H)
     throw std::invalid_argument("enroll: box (" + std::to_string(box.x0) + ", " + std::to_string(box.y0) + ", " +
                                 std::to_string(box.x1) + ", " + std::to_string(box.y1) + ") is empty or outside the " +
-                                std::to_string(bgr.cols) + "x" + std::to_string(bgr.rows) + " image");
-  const PreparedImage img = prepare_image(bgr, imgsz_);
-  const std::vector<nn::Detection> dets = fx_.run(img.x, query_nms_options());
-  PixelBox canvas = original_to_canvas(box, img.lb);
+                                std::to_string(W) + "x" + std::to_string(H) + " image");
+  const std::vector<nn::Detection> dets = fx_.run(in, query_nms_options()).on_input;
+  PixelBox canvas = original_to_canvas(box, in.geometry.lb);
   int c = coarse.value_or(-1);
   if (!coarse) {
     const int k = best_matching_detection(dets, canvas);
@@ -75,30 +86,31 @@ const StoreInstance& Personalizer::enroll(const cv::Mat& bgr, const PixelBox& bo
   if (c < 0 || c >= model_.nc())
     throw std::invalid_argument("enroll: coarse class " + std::to_string(c) + " outside 0.." +
                                 std::to_string(model_.nc() - 1));
-  return store_.enroll(name, c, model_.names.at(static_cast<size_t>(c)), fx_.vector(canvas));
+  return store_.enroll(name, c, model_.names().at(static_cast<size_t>(c)), fx_.vector(canvas));
 }
 
-std::vector<PersonalDetection> Personalizer::detect(const cv::Mat& bgr, float conf, float iou_thr,
+std::vector<PersonalDetection> Personalizer::detect(const exporting::NetworkInput& in, float conf, float iou_thr,
                                                     bool consider_coarse) {
-  const PreparedImage img = prepare_image(bgr, imgsz_);
+  check_input(in);
   nn::NmsOptions nms;
   nms.conf = conf;
   nms.iou = iou_thr;
-  const std::vector<nn::Detection> dets = fx_.run(img.x, nms);
+  std::vector<nn::Detection> dets = fx_.run(in, nms).on_input;
   ConditionalLearner learner(consider_coarse);
   learner.load(store_.prototypes(consider_coarse));
   std::vector<PersonalDetection> out;
-  for (const nn::Detection& d : dets) {
+  for (nn::Detection& d : dets) {
     PixelBox b{d.x1, d.y1, d.x2, d.y2};
     PersonalDetection p;
     p.fine = store_.instances.empty() ? kNoFine : learner.classify(fx_.vector(b), d.cls);
-    const PixelBox o = canvas_to_original(b, img.lb);
-    p.det = d;
-    p.det.x1 = o.x0, p.det.y1 = o.y0, p.det.x2 = o.x1, p.det.y2 = o.y1;
+    d.x1 = b.x0, d.y1 = b.y0, d.x2 = b.x1, d.y2 = b.y1;  // oracle-multi rounds the box it pooled
     const StoreInstance* s = p.fine == kNoFine ? nullptr : store_.find_fine(p.fine);
-    p.label = s ? s->name : model_.names.at(static_cast<size_t>(d.cls));
+    p.label = s ? s->name : model_.names().at(static_cast<size_t>(d.cls));
     out.push_back(p);
   }
+  // Stage 4 of the pipeline: back to the image's pixels.
+  exporting::scale_to_image(dets, in.geometry);
+  for (size_t i = 0; i < dets.size(); ++i) out[i].det = dets[i];
   return out;
 }
 

@@ -3,17 +3,18 @@
 // prototype store (no retraining); detecting runs the detector, pools every
 // detection and lets the conditional learner, loaded from the store, turn
 // the coarse class into a personal instance when one of that coarse class
-// is enrolled.
+// is enrolled. Both take the image as the network input of input_options()
+// (the auxft_eval letterbox, export/predict_input.h; the caller decodes and
+// prepares it) and run the predict pipeline (export/predict.h).
 #pragma once
-
-#include <opencv2/core.hpp>
 
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "export/detector.h"
+#include "export/predict_input.h"
 #include "nn/yolo/postprocess.h"
-#include "personalize/auxft_model.h"
 #include "personalize/features.h"
 #include "personalize/store.h"
 
@@ -33,21 +34,26 @@ class Personalizer {
  public:
   // imgsz 0 = the model's. The store must have been made with the same model
   // file (checked by hash) and the same features, else std::runtime_error.
-  Personalizer(AuxftModel& model, const FeatureOptions& features, PrototypeStore& store, int imgsz = 0,
+  Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store, int imgsz = 0,
                nn::Oracle* oracle = nullptr);
+
+  // How to prepare an image for enroll / detect: {auxft_eval, imgsz()}.
+  exporting::InputOptions input_options() const;
 
   // Enrolls the box (x0, y0, x1, y1 in the image's pixels) as `name`. The
   // coarse class: `coarse` when given, else what the detector predicts for
   // that box (NMS conf 0.001, IoU 0.6; best IoU >= 0.5), else throws.
-  const StoreInstance& enroll(const cv::Mat& bgr, const PixelBox& box, const std::string& name,
+  // Throws std::invalid_argument when `in` is not an input of input_options().
+  const StoreInstance& enroll(const exporting::NetworkInput& in, const PixelBox& box, const std::string& name,
                               std::optional<int> coarse = std::nullopt);
-  // Detections (NMS at conf / iou) with their personal labels.
-  std::vector<PersonalDetection> detect(const cv::Mat& bgr, float conf = 0.25f, float iou = 0.7f,
+  // Detections (NMS at conf / iou) with their personal labels, boxes in the image's pixels.
+  std::vector<PersonalDetection> detect(const exporting::NetworkInput& in, float conf = 0.25f, float iou = 0.7f,
                                         bool consider_coarse = false);
   int imgsz() const { return imgsz_; }
 
  private:
-  AuxftModel& model_;
+  void check_input(const exporting::NetworkInput& in) const;
+  exporting::Detector& model_;
   FeatureExtractor fx_;
   PrototypeStore& store_;
   int imgsz_;

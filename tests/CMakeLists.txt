@@ -42,3 +42,13 @@ foreach(dir util nn data datasets oracle train export personalize apps)
     add_subdirectory(${dir})
   endif()
 endforeach()
+
+# The library include rules (docs/design.md, Library map; label: layout): no
+# library includes or links a folder its row does not allow, and the check
+# itself catches each kind of violation on small scratch trees.
+add_test(NAME layout.include_rules
+         COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_includes.cmake)
+add_test(NAME layout.include_rules_catch_violations
+         COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -DWORK_DIR=${CMAKE_CURRENT_BINARY_DIR}/layout_selftest
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/layout/check_includes_selftest.cmake)
+set_tests_properties(layout.include_rules layout.include_rules_catch_violations PROPERTIES LABELS layout)

@@ -3,14 +3,22 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "core/autograd/grad_mode.h"
+#include "train/flat_buffer.h"
 
 namespace auxft::train {
 namespace {
 
-NamedTensors deep_copy(const NamedTensors& live) {
+// A detached copy of `live` whose tensors are views into one allocation.
+NamedTensors flat_copy(const NamedTensors& live) {
+  std::vector<FlatSpec> specs;
+  for (const auto& [k, t] : live) specs.push_back({t.shape(), t.dtype()});
+  std::vector<Tensor> views = make_flat_views(specs);
   NamedTensors out;
-  for (const auto& [k, t] : live) out.emplace_back(k, t.detach().clone());
+  out.reserve(live.size());
+  for (size_t i = 0; i < live.size(); ++i) {
+    views[i].copy_(live[i].second);
+    out.emplace_back(live[i].first, views[i]);
+  }
   return out;
 }
 
@@ -36,10 +44,30 @@ void blend(Tensor& s, const Tensor& x, double a) {
   });
 }
 
+bool contains_any(const std::string& name, const std::vector<std::string>& parts) {
+  for (const std::string& p : parts)
+    if (name.find(p) != std::string::npos) return true;
+  return false;
+}
+
 }  // namespace
 
+Ema::~Ema() = default;
+
+void Ema::restore_shadow(const NamedTensors& saved, const std::string& file) {
+  NamedTensors& mine = shadow();
+  if (mine.size() != saved.size()) throw std::runtime_error(file + ": EMA entries do not match the model");
+  for (size_t i = 0; i < mine.size(); ++i)
+    if (mine[i].first != saved[i].first)
+      throw std::runtime_error(file + ": EMA entry '" + saved[i].first + "' where '" + mine[i].first +
+                               "' was expected");
+  for (size_t i = 0; i < mine.size(); ++i) mine[i].second.copy_(saved[i].second);
+}
+
 BlendEma::BlendEma(const NamedTensors& live, double keep, int every, std::vector<std::string> free)
-    : shadow_(deep_copy(live)), keep_(keep), every_(every), free_(std::move(free)) {}
+    : shadow_(flat_copy(live)), keep_(keep), every_(every) {
+  for (const auto& [k, t] : live) is_free_.push_back(contains_any(k, free));
+}
 
 void BlendEma::update(const NamedTensors& live, int64_t step) {
   if (every_ <= 0 || step % every_ != 0) return;
@@ -47,9 +75,7 @@ void BlendEma::update(const NamedTensors& live, int64_t step) {
   for (size_t i = 0; i < live.size(); ++i) {
     Tensor& s = shadow_[i].second;
     const Tensor& x = live[i].second;
-    bool is_free = false;
-    for (const std::string& f : free_) is_free = is_free || live[i].first.find(f) != std::string::npos;
-    if (is_free || x.dtype() == DType::i64) s.copy_(x);
+    if (is_free_[i] || x.dtype() == DType::i64) s.copy_(x);
     else blend(s, x, keep_);
     // Load the blend back into the live model (the reference's load_state_dict).
     Tensor live_t = x;
@@ -58,9 +84,11 @@ void BlendEma::update(const NamedTensors& live, int64_t step) {
 }
 
 ModelEma::ModelEma(const NamedTensors& live, double decay, double tau)
-    : shadow_(deep_copy(live)), decay_(decay), tau_(tau) {}
+    : shadow_(flat_copy(live)), decay_(decay), tau_(tau) {}
 
 double ModelEma::current_decay() const { return decay_ * (1.0 - std::exp(-static_cast<double>(updates_) / tau_)); }
+
+void ModelEma::update(const NamedTensors& live, int64_t) { update(live); }
 
 void ModelEma::update(const NamedTensors& live) {
   check_same(shadow_, live);
@@ -70,6 +98,26 @@ void ModelEma::update(const NamedTensors& live) {
     if (live[i].second.dtype() == DType::i64) shadow_[i].second.copy_(live[i].second);
     else blend(shadow_[i].second, live[i].second, d);
   }
+}
+
+std::unique_ptr<Ema> make_ema(const std::string& kind, const NamedTensors& live) {
+  if (kind == "blend") return std::make_unique<BlendEma>(live);
+  if (kind == "model") return std::make_unique<ModelEma>(live);
+  if (kind == "none") return std::make_unique<NoEma>();
+  throw std::invalid_argument("ema: unknown kind '" + kind + "' (expected blend, model or none)");
+}
+
+EmaSwapGuard::EmaSwapGuard(const Ema& ema, NamedTensors live) : live_(std::move(live)) {
+  if (!ema.evaluates_shadow()) return;
+  const NamedTensors& shadow = ema.shadow();
+  check_same(shadow, live_);
+  saved_.reserve(live_.size());
+  for (const auto& [k, t] : live_) saved_.push_back(t.clone());
+  for (size_t i = 0; i < live_.size(); ++i) live_[i].second.copy_(shadow[i].second);
+}
+
+EmaSwapGuard::~EmaSwapGuard() {
+  for (size_t i = 0; i < saved_.size(); ++i) live_[i].second.copy_(saved_[i]);
 }
 
 }  // namespace auxft::train

@@ -8,7 +8,7 @@
 #include <filesystem>
 #include <stdexcept>
 
-#include "train/run_dir.h"
+#include "train/results_csv.h"
 #include "util/atomic_file.h"
 
 namespace auxft::train {

@@ -24,10 +24,12 @@
 #include "train/metrics.h"
 #include "train/optimizer.h"
 #include "train/plot.h"
-#include "train/run_dir.h"
+#include "train/results_csv.h"
 #include "train/schedule.h"
 #include "train/trainer.h"
+#include "train/training_model.h"
 #include "util/atomic_file.h"
+#include "util/run_dir.h"
 
 namespace auxft::train::detail {
 
@@ -36,36 +38,29 @@ namespace fs = std::filesystem;
 // %.17g: every double written to results.csv and metadata round-trips.
 std::string g17(double v);
 
-// The model being trained: detector, translator, ColMap; state-dict names
-// do not collide ("model.*", "fmap*", "colmap.*").
-struct AuxftModel {
-  std::shared_ptr<nn::YoloV8> yolo;
-  std::shared_ptr<nn::Translator> translator;  // null without distillation
-  std::shared_ptr<nn::ColMap> colmap;          // null unless --colmap
+// The BN running statistics from before the current step, copied into one
+// set of tensors kept between steps. Only a NaN stop before the run's first
+// checkpoint needs them (it saves the weights from before the failing step);
+// once an epoch is saved, that checkpoint is the last good state and no copy
+// is taken.
+class BufferSnapshot {
+ public:
+  void take(const nn::NamedTensors& buffers);
+  void restore();  // into the tensors of the last take()
 
-  nn::NamedTensors state_dict() const {
-    nn::NamedTensors all = yolo->state_dict();
-    if (translator)
-      for (auto& kv : translator->state_dict()) all.push_back(kv);
-    if (colmap)
-      for (auto& [k, t] : colmap->state_dict()) all.emplace_back("colmap." + k, t);
-    return all;
-  }
-  void train(bool on) {
-    yolo->train(on);
-    if (translator) translator->train(on);
-    if (colmap) colmap->train(on);
-  }
+ private:
+  nn::NamedTensors live_;
+  std::vector<Tensor> saved_;
 };
 
 class Run {
  public:
-  explicit Run(const TrainOptions& opt) : opt_(opt) {}
+  Run(const TrainOptions& opt, TrainHooks hooks) : opt_(opt), hooks_(std::move(hooks)) {}
   TrainResult go();
 
  private:
   void build_model();
-  Metadata model_metadata(int64_t epoch) const;
+  nn::CheckpointMeta model_metadata(int64_t epoch) const;
   fs::path weights_file(const char* name) const { return dir_ / "weights" / name; }
   void write_model_file(const fs::path& path, int64_t epoch);
   TrainingState make_state(int64_t epoch) const;
@@ -82,23 +77,26 @@ class Run {
   void ensure_best_exists();
   void resume();
   void train_epoch(int64_t epoch, EpochSummary& s);
+  NamedValues step(const TrainBatch& b, int64_t epoch, int64_t it);
+  [[noreturn]] void stop_on_non_finite_loss(double loss, const NamedValues& items, int64_t epoch, int64_t it);
+  void roll_back_failed_step();
   void validate(EpochSummary& s);
 
   TrainOptions opt_;
+  TrainHooks hooks_;
   fs::path dir_;
   data::DataYaml yaml_;
-  AuxftModel model_;
+  TrainingModel model_;
   std::unique_ptr<Optimizer> optim_;
+  std::vector<Tensor> params_;  // the optimizer's, in group order
   WarmupCosine sched_;
-  std::unique_ptr<BlendEma> blend_ema_;
-  std::unique_ptr<ModelEma> model_ema_;
+  std::unique_ptr<Ema> ema_;    // make_ema(--ema) over the detector's state
+  BufferSnapshot bn_before_step_;
   std::unique_ptr<BatchSource> train_src_, val_src_;
-  DetectionLossConfig loss_cfg_;
   int64_t start_epoch_ = 0, step_ = 0;
   int64_t saved_epoch_ = 0;  // the epoch of the checkpoint on disk (0: none yet)
   double best_fitness_ = -1;
   int64_t best_epoch_ = 0;   // the epoch best.safetensors holds (0: none yet, -1: unknown, an older state)
-  std::array<int64_t, 2> grid_{0, 0};
 };
 
 }  // namespace auxft::train::detail

@@ -18,10 +18,10 @@ void Run::build_model() {
   model_.yolo = std::make_shared<nn::YoloV8>(yo);
   if (!opt_.weights.empty()) {
     // Every tensor but the class branch (its width depends on nc), as the reference.
-    nn::SafetensorsFile f = nn::read_safetensors(opt_.weights);
+    const nn::Checkpoint f = nn::Checkpoint::load(opt_.weights);
     nn::NamedTensors keep;
-    for (auto& kv : f.tensors)
-      if (kv.first.find("model.22.cv3") == std::string::npos && kv.first.rfind("model.", 0) == 0) keep.push_back(kv);
+    for (auto& kv : f.detector_tensors())
+      if (!nn::ckpt::has_prefix(kv.first, nn::ckpt::kClassBranchPrefix)) keep.push_back(kv);
     nn::LoadReport rep = model_.yolo->load_state_dict(keep, nn::LoadMode::partial, opt_.weights, false);
     std::fprintf(stderr, "train: initialised from %s: %s\n", opt_.weights.c_str(), rep.summary().c_str());
   }
@@ -35,42 +35,39 @@ void Run::build_model() {
     model_.translator = std::make_shared<nn::Translator>(tc, &gen);
     if (opt_.colmap) model_.colmap = std::make_shared<nn::ColMap>(tc.oracle_dim, &gen);
   }
-  loss_cfg_.nc = yo.nc;
 }
 
-Metadata Run::model_metadata(int64_t epoch) const {
-  // auxft.model / auxft.nc / auxft.names as every weights file (nn/yolo/yolov8_io.h).
-  Metadata m = nn::yolov8_metadata(*model_.yolo, yaml_.names, "auxft train " + opt_.data);
-  m["format"] = "auxft-checkpoint-1";
-  std::string names;  // also newline-separated, for readers of the plain "names" key
-  for (size_t i = 0; i < yaml_.names.size(); ++i) names += (i ? "\n" : "") + yaml_.names[i];
-  m["names"] = names;
-  m["imgsz"] = std::to_string(opt_.imgsz);
-  m["strides"] = "8,16,32";
-  m["translator"] = opt_.distill ? opt_.translator : "none";
-  m["resample"] = opt_.resample;
-  m["oracle_cache"] = opt_.oracle_cache;
-  m["epoch"] = std::to_string(epoch);
+nn::CheckpointMeta Run::model_metadata(int64_t epoch) const {
+  nn::CheckpointMeta m;
+  m.kind = nn::CheckpointKind::trained;
+  m.version = nn::current_version(m.kind);
+  m.scale = model_.yolo->arch().back();
+  m.nc = model_.yolo->nc();
+  m.names = yaml_.names;
+  m.imgsz = opt_.imgsz;
+  m.translator = opt_.distill ? opt_.translator : "none";
+  m.resample = nn::parse_resample_rule(opt_.resample);
+  m.oracle.cache = opt_.oracle_cache;
+  m.source = "auxft train " + opt_.data;
+  m.epoch = epoch;
   return m;
 }
 
 void Run::write_model_file(const fs::path& path, int64_t epoch) {
-  save_model_checkpoint(path.string(), model_.state_dict(), model_metadata(epoch));
+  nn::Checkpoint{model_metadata(epoch), model_.state_dict()}.save(path.string());
 }
 
 TrainingState Run::make_state(int64_t epoch) const {
   TrainingState st;
   st.model = model_.state_dict();
   st.optimizer = optim_->state();
-  if (blend_ema_) st.ema = blend_ema_->shadow();
-  if (model_ema_) st.ema = model_ema_->shadow();
-  st.meta["format"] = "auxft-train-state-2";
-  st.meta["epoch"] = std::to_string(epoch);
-  st.meta["step"] = std::to_string(step_);
-  st.meta["best_fitness"] = g17(best_fitness_);
-  st.meta["best_epoch"] = std::to_string(best_epoch_);
-  st.meta["ema_updates"] = std::to_string(model_ema_ ? model_ema_->updates() : 0);
-  st.meta["epochs"] = std::to_string(opt_.epochs);
+  st.ema = ema_->shadow();
+  st.meta.epoch = epoch;
+  st.meta.step = step_;
+  st.meta.best_fitness = best_fitness_;
+  st.meta.best_epoch = best_epoch_;
+  st.meta.ema_updates = ema_->updates();
+  st.meta.epochs = opt_.epochs;
   return st;
 }
 
@@ -78,7 +75,7 @@ TrainingState Run::make_state(int64_t epoch) const {
 // after it leaves a last.safetensors that resume re-writes from it; a crash
 // before it leaves the previous, complete checkpoint.
 void Run::save_checkpoint(int64_t epoch, bool improved) {
-  save_training_state(weights_file("last_state.safetensors").string(), make_state(epoch));
+  make_state(epoch).save(weights_file("last_state.safetensors").string());
   saved_epoch_ = epoch;
   write_model_file(weights_file("last.safetensors"), epoch);
   if (improved) write_model_file(weights_file("best.safetensors"), epoch);
@@ -87,8 +84,7 @@ void Run::save_checkpoint(int64_t epoch, bool improved) {
 std::string Run::first_non_finite_state() const {
   std::string bad = first_non_finite(model_.state_dict());
   if (bad.empty()) bad = first_non_finite(optim_->state());
-  if (bad.empty() && blend_ema_) bad = first_non_finite(blend_ema_->shadow());
-  if (bad.empty() && model_ema_) bad = first_non_finite(model_ema_->shadow());
+  if (bad.empty()) bad = first_non_finite(ema_->shadow());
   return bad;
 }
 
@@ -126,10 +122,11 @@ void Run::remove_stale_temp_files() const {
 }
 
 void Run::load_model(const nn::NamedTensors& tensors, const std::string& source) {
-  nn::NamedTensors yolo_t, tr_t, cm_t;  // by prefix
+  using namespace nn::ckpt;
+  nn::NamedTensors yolo_t, tr_t, cm_t;  // by prefix; anything else goes to the Translator, which refuses it
   for (auto& [k, t] : tensors) {
-    if (k.rfind("model.", 0) == 0) yolo_t.emplace_back(k, t);
-    else if (k.rfind("colmap.", 0) == 0) cm_t.emplace_back(k.substr(7), t);
+    if (has_prefix(k, kDetectorPrefix)) yolo_t.emplace_back(k, t);
+    else if (has_prefix(k, kColMapPrefix)) cm_t.emplace_back(strip_prefix(k, kColMapPrefix), t);
     else tr_t.emplace_back(k, t);
   }
   model_.yolo->load_state_dict(yolo_t, nn::LoadMode::strict, source);
@@ -143,8 +140,9 @@ void Run::load_model_from_last(int64_t state_epoch) {
   if (!fs::exists(last))
     throw std::runtime_error("train --resume: " + last.string() + " missing (" + state.string() +
                              " of an older run holds no model)");
-  nn::SafetensorsFile mf = nn::read_safetensors(last.string());
-  const int64_t e_model = meta_int(mf.metadata, "epoch", last.string());
+  const nn::Checkpoint mf = nn::Checkpoint::load(last.string());
+  const int64_t e_model = mf.meta.epoch;
+  if (e_model < 0) throw std::runtime_error(last.string() + ": metadata has no " + nn::ckpt::kEpoch);
   if (e_model != state_epoch)
     throw std::runtime_error("train --resume: " + last.string() + " is from epoch " + std::to_string(e_model) +
                              " but " + state.string() + " from epoch " + std::to_string(state_epoch) +
@@ -156,7 +154,8 @@ void Run::load_model_from_last(int64_t state_epoch) {
 int64_t model_file_epoch(const fs::path& path) {
   if (!fs::exists(path)) return -1;
   try {
-    return meta_int(nn::read_safetensors(path.string()).metadata, "epoch", path.string());
+    const int64_t epoch = nn::Checkpoint::load(path.string()).meta.epoch;
+    return epoch >= 0 ? epoch : -2;
   } catch (const std::exception&) {
     return -2;
   }
@@ -214,31 +213,24 @@ void Run::resume() {
     throw std::runtime_error("train --resume: " + state.string() +
                              " missing (finish at least one epoch before resuming; a run stopped in its first "
                              "epoch starts again without --resume)");
-  TrainingState st = load_training_state(state.string());
-  const int64_t epoch = meta_int(st.meta, "epoch", state.string());
+  const TrainingState st = TrainingState::load(state.string());
+  const int64_t epoch = st.meta.epoch;
   if (!st.model.empty()) load_model(st.model, state.string());
   else load_model_from_last(epoch);
   // Optimizer slots come back in the parameters' dtype.
   std::vector<std::pair<std::string, Tensor>> slots;
   for (auto& [k, t] : st.optimizer) slots.emplace_back(k, k == "steps" ? t : t.to(DType::f32));
   optim_->load_state(slots);
-  auto restore_shadow = [&](NamedTensors& shadow) {
-    if (shadow.size() != st.ema.size()) throw std::runtime_error(state.string() + ": EMA entries do not match the model");
-    for (size_t i = 0; i < shadow.size(); ++i) {
-      if (shadow[i].first != st.ema[i].first)
-        throw std::runtime_error(state.string() + ": EMA entry '" + st.ema[i].first + "' where '" + shadow[i].first + "' was expected");
-      shadow[i].second.copy_(st.ema[i].second);
-    }
-  };
-  if (blend_ema_) restore_shadow(blend_ema_->shadow());
-  if (model_ema_) {
-    restore_shadow(model_ema_->shadow());
-    model_ema_->set_updates(meta_int(st.meta, "ema_updates", state.string()));
+  ema_->restore_shadow(st.ema, state.string());
+  if (ema_->keeps_update_count()) {
+    if (st.meta.ema_updates < 0)
+      throw std::runtime_error(state.string() + ": metadata has no " + nn::ckpt::kEmaUpdates + " (needed by --ema model)");
+    ema_->set_updates(st.meta.ema_updates);
   }
   start_epoch_ = saved_epoch_ = epoch;
-  step_ = meta_int(st.meta, "step", state.string());
-  best_fitness_ = meta_double(st.meta, "best_fitness", state.string());
-  best_epoch_ = st.meta.count("best_epoch") ? meta_int(st.meta, "best_epoch", state.string()) : -1;
+  step_ = st.meta.step;
+  best_fitness_ = st.meta.best_fitness;
+  best_epoch_ = st.meta.best_epoch;
   bool repaired = !st.model.empty() && repair_last(epoch);
   repaired = repair_best(epoch) || repaired;
   if (epoch >= opt_.epochs) {

@@ -6,14 +6,11 @@
 
 #include <cmath>
 #include <cstdint>
-#include <functional>
 #include <optional>
 #include <set>
 #include <string>
 #include <variant>
 #include <vector>
-
-#include "core/tensor.h"
 
 namespace auxft::train {
 
@@ -26,10 +23,6 @@ struct TrainOptions {
   // differs from the run's args.yaml is an error; the others come from
   // args.yaml. Unset (API callers): every option counts as explicit.
   std::optional<std::set<std::string>> explicit_options;
-  // Test hooks: a value added to the loss at (epoch, iteration), e.g. NaN;
-  // a call after each optimizer step with the parameters (e.g. to poison one).
-  std::function<double(int64_t epoch, int64_t iter)> loss_injection;
-  std::function<void(int64_t epoch, int64_t iter, const std::vector<Tensor>& params)> after_step;
 };
 
 // How an option appears on the command line (see train_options.def).
@@ -79,7 +72,7 @@ void check_options(const TrainOptions& o);
 std::string args_yaml_text(const TrainOptions& o);
 void write_args_yaml(const std::string& path, const TrainOptions& o);
 // The options to resume the run in given.out with: its args.yaml, with
-// given's out, resume, hooks and the options flagged kMayChangeOnResume that
+// given's out, resume and the options flagged kMayChangeOnResume that
 // were given. Throws std::runtime_error naming every explicit option that
 // differs (the option, the run's value and the new one), or when args.yaml is missing.
 TrainOptions resume_options(const TrainOptions& given);

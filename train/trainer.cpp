@@ -1,19 +1,57 @@
+// The trainer's loop: one step, one epoch, validation and the run (go). The
+// model owns its loss (train/training_model.h); the columns of the progress
+// bar, results.csv and the epoch summary come from its loss and metric names.
 #include "train/trainer.h"
+
+#include <optional>
 
 #include "train/run.h"
 
 namespace auxft::train {
+
+double EpochSummary::value(const NamedValues& values, const std::string& name) {
+  for (const auto& [n, v] : values)
+    if (n == name) return v;
+  throw std::out_of_range("EpochSummary: no value named '" + name + "'");
+}
+
 namespace detail {
 namespace {
 
-const std::vector<std::string> kColumns = {
-    "epoch", "time", "train/box_loss", "train/cls_loss", "train/dfl_loss", "train/distill_loss",
-    "metrics/precision(B)", "metrics/recall(B)", "metrics/mAP50(B)", "metrics/mAP50-95(B)", "val/box_loss",
-    "val/cls_loss", "val/dfl_loss", "val/distill_loss", "val/cos_sim", "lr/pg0", "lr/pg1", "lr/pg2"};
+// results.csv: ultralytics' detect columns (ecosystem.md §1.5) with the
+// model's losses and metrics in their places: epoch, time, train/<loss>_loss...,
+// metrics/...(B), val/<loss>_loss..., val/<metric>..., lr/pg0..2.
+std::vector<std::string> results_columns() {
+  std::vector<std::string> c{"epoch", "time"};
+  for (const std::string& n : TrainingModel::loss_names()) c.push_back("train/" + n + "_loss");
+  for (const char* m : {"metrics/precision(B)", "metrics/recall(B)", "metrics/mAP50(B)", "metrics/mAP50-95(B)"})
+    c.push_back(m);
+  for (const std::string& n : TrainingModel::loss_names()) c.push_back("val/" + n + "_loss");
+  for (const ModelMetric& m : TrainingModel::metric_names()) c.push_back("val/" + m.name);
+  for (const char* g : {"lr/pg0", "lr/pg1", "lr/pg2"}) c.push_back(g);
+  return c;
+}
+
+// One results.csv row, in results_columns()' order.
+std::vector<double> results_row(const EpochSummary& s, double elapsed, const std::vector<ParamGroup>& g) {
+  std::vector<double> row{static_cast<double>(s.epoch), elapsed};
+  for (const auto& kv : s.train_loss) row.push_back(kv.second);
+  for (double m : {s.precision, s.recall, s.map50, s.map50_95}) row.push_back(m);
+  for (const auto& kv : s.val_loss) row.push_back(kv.second);
+  for (const auto& kv : s.val_metrics) row.push_back(kv.second);
+  for (int i = 0; i < 3; ++i) row.push_back(g[i].lr);
+  return row;
+}
+
+std::vector<std::string> metric_keys() {
+  std::vector<std::string> keys;
+  for (const ModelMetric& m : TrainingModel::metric_names()) keys.push_back(m.name);
+  return keys;
+}
 
 // ultralytics-style groups: pg0 weights (decayed), pg1 BN weights, pg2 biases
 // (no decay unless decay_norm_and_bias), pg3 ColMap (2x lr, no decay, as the reference).
-std::vector<ParamGroup> make_groups(const AuxftModel& m, const TrainOptions& opt) {
+std::vector<ParamGroup> make_groups(const TrainingModel& m, const TrainOptions& opt) {
   ParamGroup pg0{"pg0", {}, opt.lr, opt.weight_decay, opt.lr, opt.weight_decay};
   const double nd = opt.decay_norm_and_bias ? opt.weight_decay : 0.0;
   ParamGroup pg1{"pg1", {}, opt.lr, nd, opt.lr, nd};
@@ -50,104 +88,160 @@ std::vector<Tensor> all_params(const Optimizer& o) {
   return ps;
 }
 
-// Mean over B, h, w of the cosine similarity of the C-vectors of a and b.
-double mean_cosine(const Tensor& a, const Tensor& b) {
-  Tensor num = sum(mul(a, b), {1});
-  Tensor den = mul(sqrt(sum(mul(a, a), {1})), sqrt(sum(mul(b, b), {1})));
-  return mean(div(num, add_scalar(den, 1e-8))).item();
-}
+// Running means of named values, kept in the order of `names`; a name never
+// added has mean 0.
+class RunningMeans {
+ public:
+  explicit RunningMeans(const std::vector<std::string>& names) {
+    for (const std::string& n : names) means_.push_back({n, 0.0, 0});
+  }
+  void add(const NamedValues& values) {
+    for (const auto& [name, v] : values) find(name).add(v);
+  }
+  NamedValues values() const {
+    NamedValues out;
+    for (const Mean& m : means_) out.emplace_back(m.name, m.value());
+    return out;
+  }
 
-struct RunningMean {
-  double sum = 0;
-  int64_t n = 0;
-  void add(double v) { sum += v; ++n; }
-  double value() const { return n ? sum / static_cast<double>(n) : 0.0; }
+ private:
+  struct Mean {
+    std::string name;
+    double sum;
+    int64_t n;
+    void add(double v) { sum += v; ++n; }
+    double value() const { return n ? sum / static_cast<double>(n) : 0.0; }
+  };
+  Mean& find(const std::string& name) {
+    for (Mean& m : means_)
+      if (m.name == name) return m;
+    throw std::logic_error("train: the model logged '" + name + "', which is not among its names");
+  }
+  std::vector<Mean> means_;
 };
 
+NamedValues all_nan(const std::vector<std::string>& names) {
+  NamedValues out;
+  for (const std::string& n : names) out.emplace_back(n, std::nan(""));
+  return out;
+}
+
+// "box 1.23 cls 4.56 dfl 7.89 distill 0.12 total 13.8": the running means and their sum.
+std::string progress_postfix(const NamedValues& means) {
+  std::string text;
+  double total = 0;
+  char buf[64];
+  for (const auto& [name, v] : means) {
+    std::snprintf(buf, sizeof buf, "%s %.4g ", name.c_str(), v);
+    text += buf;
+    total += v;
+  }
+  std::snprintf(buf, sizeof buf, "total %.4g", total);
+  return text + buf;
+}
+
+// "box 1.500000, cls 2.000000, ...", as a NaN stop names the loss items.
+std::string joined_items(const NamedValues& items) {
+  std::string text;
+  for (const auto& [name, v] : items) text += (text.empty() ? "" : ", ") + name + " " + std::to_string(v);
+  return text;
+}
+
+// Adds the detections of one validation batch (predictions [B, 4 + nc, A]) against its labels.
+void add_batch_detections(DetectionMetrics& metrics, const Tensor& predictions, const TrainBatch& b,
+                          const nn::NmsOptions& nms) {
+  auto dets = nn::non_max_suppression(predictions, nms);
+  const double S = static_cast<double>(b.images.size(2)), W = static_cast<double>(b.images.size(3));
+  for (size_t i = 0; i < dets.size(); ++i) {
+    std::vector<Prediction> preds;
+    for (const auto& d : dets[i]) preds.push_back({{d.x1, d.y1, d.x2, d.y2}, d.conf, d.cls});
+    std::vector<Label> labels;
+    for (const TargetBox& t : b.targets)
+      if (t.batch_index == static_cast<int64_t>(i))
+        labels.push_back({{(t.cx - t.w / 2) * W, (t.cy - t.h / 2) * S, (t.cx + t.w / 2) * W, (t.cy + t.h / 2) * S}, t.cls});
+    metrics.add_image(preds, labels);
+  }
+}
+
 }  // namespace
+
+void BufferSnapshot::take(const nn::NamedTensors& buffers) {
+  if (saved_.size() != buffers.size()) {
+    saved_.clear();
+    for (const auto& kv : buffers) saved_.push_back(kv.second.clone());
+  } else {
+    for (size_t i = 0; i < buffers.size(); ++i) saved_[i].copy_(buffers[i].second);
+  }
+  live_ = buffers;
+}
+
+void BufferSnapshot::restore() {
+  for (size_t i = 0; i < live_.size(); ++i) live_[i].second.copy_(saved_[i]);
+}
+
+// One optimizer step, as llm.c's: zero the gradients, forward and loss,
+// backward, (all-reduce), clip, update, EMA. Returns the logged loss items;
+// a non-finite loss stops the run before anything is updated.
+NamedValues Run::step(const TrainBatch& b, int64_t epoch, int64_t it) {
+  optim_->zero_grad();
+  if (saved_epoch_ == 0) bn_before_step_.take(model_.yolo->named_buffers());  // the forward updates them
+  ModelLoss loss = model_.loss(b);
+  double value = loss.total.item();
+  if (hooks_.on_loss) hooks_.on_loss(epoch, it, value);
+  if (!std::isfinite(value)) stop_on_non_finite_loss(value, loss.items, epoch, it);
+  loss.total.backward();
+  // The all-reduce of the gradients across workers goes here (issue 13).
+  if (opt_.grad_clip > 0) clip_grad_norm(params_, opt_.grad_clip);
+  sched_.apply(*optim_, step_);
+  optim_->step();
+  ++step_;
+  ema_->update(model_.yolo->state_dict(), step_);
+  return loss.items;
+}
+
+// The weights are still those from before this step: nothing non-finite is saved.
+void Run::stop_on_non_finite_loss(double loss, const NamedValues& items, int64_t epoch, int64_t it) {
+  roll_back_failed_step();
+  const std::string saved = save_on_nan_stop();
+  throw std::runtime_error("train: loss is " + std::string(std::isnan(loss) ? "NaN" : "Inf") + " at epoch " +
+                           std::to_string(epoch + 1) + ", iteration " + std::to_string(it + 1) + " (" +
+                           joined_items(items) + "); stopped, " + saved);
+}
+
+// What the failing step changed, undone: the optimizer has not stepped, so
+// only the BN statistics its forward updated. After a checkpoint nothing is
+// saved on a stop (the checkpoint is the last good state, --resume restores
+// it) and nothing needs undoing.
+void Run::roll_back_failed_step() {
+  if (saved_epoch_ == 0) bn_before_step_.restore();
+}
 
 void Run::train_epoch(int64_t epoch, EpochSummary& s) {
   model_.train(true);
   train_src_->start_epoch(epoch);
-  RunningMean box, cls, dfl, dist;
   const int64_t nb = train_src_->batches_per_epoch();
   char label[64];
   std::snprintf(label, sizeof label, "%lld/%lld", static_cast<long long>(epoch + 1), static_cast<long long>(opt_.epochs));
   Progress bar(label, nb);
+  RunningMeans means(model_.loss_names());
   TrainBatch b;
-  const std::vector<Tensor> params = all_params(*optim_);
   for (int64_t it = 0; it < nb && train_src_->next(b); ++it) {
-    optim_->zero_grad();
-    // A training forward updates the BN running statistics in place; keep a
-    // copy so that a NaN stop can save the state from before this batch.
-    nn::NamedTensors buffers = model_.yolo->named_buffers();
-    std::vector<Tensor> buffers_before;
-    for (const auto& kv : buffers) buffers_before.push_back(kv.second.clone());
-    nn::YoloV8Output out = model_.yolo->forward(b.images);
-    DetectionLossResult det = detection_loss(out.maps, b.targets, loss_cfg_);
-    const double B = static_cast<double>(b.images.size(0));
-    Tensor loss = det.total * (1.0 / B);  // the reference back-propagates yo / batch_per_gpu
-    double distill_value = 0;
-    if (model_.translator) {
-      if (!b.oracle.defined()) throw std::runtime_error("train: distillation needs oracle targets (--oracle-cache)");
-      auto R = model_.translator->forward(out.feats, {b.oracle.size(2), b.oracle.size(3)});
-      Tensor d = add(add(nn::reconstruction_loss(R[0], b.oracle), nn::reconstruction_loss(R[1], b.oracle)),
-                     nn::reconstruction_loss(R[2], b.oracle));
-      if (model_.colmap) d = add(d, nn::reconstruction_loss(model_.colmap->reconstruct(b.oracle), b.oracle));
-      distill_value = d.item();
-      loss = add(loss, d);
-    }
-    double value = loss.item();
-    if (opt_.loss_injection) value += opt_.loss_injection(epoch, it);
-    if (!std::isfinite(value)) {
-      // The weights are still those before this step; restore the buffers too.
-      for (size_t i = 0; i < buffers.size(); ++i) buffers[i].second.copy_(buffers_before[i]);
-      bar.finish();
-      const std::string saved = save_on_nan_stop();
-      throw std::runtime_error("train: loss is " + std::string(std::isnan(value) ? "NaN" : "Inf") + " at epoch " +
-                               std::to_string(epoch + 1) + ", iteration " + std::to_string(it + 1) +
-                               " (box " + std::to_string(det.box) + ", cls " + std::to_string(det.cls) + ", dfl " +
-                               std::to_string(det.dfl) + ", distill " + std::to_string(distill_value) +
-                               "); stopped, " + saved);
-    }
-    loss.backward();
-    if (opt_.grad_clip > 0) clip_grad_norm(params, opt_.grad_clip);
-    sched_.apply(*optim_, step_);
-    optim_->step();
-    ++step_;
-    if (blend_ema_) blend_ema_->update(model_.yolo->state_dict(), step_);
-    if (model_ema_) model_ema_->update(model_.yolo->state_dict());
-    if (opt_.after_step) opt_.after_step(epoch, it, params);
-    box.add(det.box);
-    cls.add(det.cls);
-    dfl.add(det.dfl);
-    dist.add(distill_value);
-    char post[160];
-    std::snprintf(post, sizeof post, "box %.4g cls %.4g dfl %.4g distill %.4g total %.4g", box.value(), cls.value(),
-                  dfl.value(), dist.value(), box.value() + cls.value() + dfl.value() + dist.value());
-    bar.set_postfix(post);
+    means.add(step(b, epoch, it));
+    if (hooks_.on_batch_end) hooks_.on_batch_end(epoch, it, params_);
+    bar.set_postfix(progress_postfix(means.values()));
     bar.update(it + 1);
   }
   bar.finish();
-  s.box = box.value();
-  s.cls = cls.value();
-  s.dfl = dfl.value();
-  s.distill = dist.value();
+  s.train_loss = means.values();
 }
 
 void Run::validate(EpochSummary& s) {
-  // With ultralytics' ModelEMA the shadow is what gets validated.
-  std::vector<Tensor> live_copy;
-  nn::NamedTensors live = model_.yolo->state_dict();
-  if (model_ema_) {
-    for (auto& [k, t] : live) live_copy.push_back(t.clone());
-    for (size_t i = 0; i < live.size(); ++i) live[i].second.copy_(model_ema_->shadow()[i].second);
-  }
+  EmaSwapGuard validated_weights(*ema_, model_.yolo->state_dict());  // ModelEma: the shadow is validated
   model_.train(false);
   NoGradGuard no_grad;
   val_src_->start_epoch(0);
   DetectionMetrics metrics;
-  RunningMean vbox, vcls, vdfl, vdist, vcos;
+  RunningMeans losses(model_.loss_names()), model_metrics(metric_keys());
   nn::NmsOptions nms;
   nms.conf = 0.001f;
   nms.iou = static_cast<float>(opt_.val_iou);
@@ -156,30 +250,12 @@ void Run::validate(EpochSummary& s) {
   Progress bar("val", val_src_->batches_per_epoch());
   int64_t done = 0;
   while (val_src_->next(b)) {
-    nn::YoloV8Output out = model_.yolo->forward(b.images);
-    DetectionLossResult det = detection_loss(out.maps, b.targets, loss_cfg_);
-    vbox.add(det.box);
-    vcls.add(det.cls);
-    vdfl.add(det.dfl);
-    if (model_.translator && b.oracle.defined()) {
-      auto R = model_.translator->forward(out.feats, {b.oracle.size(2), b.oracle.size(3)});
-      Tensor d = add(add(nn::reconstruction_loss(R[0], b.oracle), nn::reconstruction_loss(R[1], b.oracle)),
-                     nn::reconstruction_loss(R[2], b.oracle));
-      vdist.add(d.item());
-      vcos.add(mean_cosine(R[0], b.oracle));
-    }
-    auto dets = nn::non_max_suppression(out.y, nms);
-    const double S = static_cast<double>(b.images.size(2)), W = static_cast<double>(b.images.size(3));
-    for (size_t i = 0; i < dets.size(); ++i) {
-      std::vector<Prediction> preds;
-      for (const auto& d : dets[i]) preds.push_back({{d.x1, d.y1, d.x2, d.y2}, d.conf, d.cls});
-      std::vector<Label> labels;
-      for (const TargetBox& t : b.targets)
-        if (t.batch_index == static_cast<int64_t>(i))
-          labels.push_back({{(t.cx - t.w / 2) * W, (t.cy - t.h / 2) * S, (t.cx + t.w / 2) * W, (t.cy + t.h / 2) * S}, t.cls});
-      metrics.add_image(preds, labels);
-    }
+    ModelEvaluation ev = model_.evaluate(b);
+    losses.add(ev.losses);
+    model_metrics.add(ev.metrics);
+    add_batch_detections(metrics, ev.predictions, b, nms);
     bar.update(++done);
+    if (hooks_.on_val_batch_end) hooks_.on_val_batch_end(done);
   }
   bar.finish();
   ApResult r = metrics.compute();
@@ -187,17 +263,21 @@ void Run::validate(EpochSummary& s) {
   s.recall = r.mr;
   s.map50 = r.map50;
   s.map50_95 = r.map50_95;
-  s.val_box = vbox.value();
-  s.val_cls = vcls.value();
-  s.val_dfl = vdfl.value();
-  s.val_distill = vdist.value();
-  s.val_cos = vcos.value();
+  s.val_loss = losses.values();
+  s.val_metrics = model_metrics.values();
   s.fitness = 0.1 * r.map50 + 0.9 * r.map50_95;
-  std::fprintf(stderr, "%22s%11s%11s%11s%11s%11s%11s\n", "Class", "Images", "Box(P", "R", "mAP50", "mAP50-95)", "cos(R1,O)");
-  std::fprintf(stderr, "%22s%11lld%11.3g%11.3g%11.3g%11.3g%11.3g\n", "all", static_cast<long long>(metrics.num_images()),
-               r.mp, r.mr, r.map50, r.map50_95, s.val_cos);
-  if (model_ema_)
-    for (size_t i = 0; i < live.size(); ++i) live[i].second.copy_(live_copy[i]);
+  std::string header, row;
+  char buf[64];
+  for (const ModelMetric& m : model_.metric_names()) {
+    std::snprintf(buf, sizeof buf, "%11s", m.label.c_str());
+    header += buf;
+    std::snprintf(buf, sizeof buf, "%11.3g", EpochSummary::value(s.val_metrics, m.name));
+    row += buf;
+  }
+  std::fprintf(stderr, "%22s%11s%11s%11s%11s%11s%s\n", "Class", "Images", "Box(P", "R", "mAP50", "mAP50-95)",
+               header.c_str());
+  std::fprintf(stderr, "%22s%11lld%11.3g%11.3g%11.3g%11.3g%s\n", "all", static_cast<long long>(metrics.num_images()),
+               r.mp, r.mr, r.map50, r.map50_95, row.c_str());
 }
 
 TrainResult Run::go() {
@@ -207,7 +287,7 @@ TrainResult Run::go() {
   if (yaml_.names.empty()) throw std::runtime_error(opt_.data + ": no class names");
   if (opt_.distill && opt_.oracle_cache.empty())
     throw std::runtime_error("train: distillation needs --oracle-cache (or pass --no-distill)");
-  dir_ = opt_.resume ? fs::path(opt_.out) : increment_run_dir(opt_.out, opt_.exist_ok);
+  dir_ = opt_.resume ? fs::path(opt_.out) : util::increment_run_dir(opt_.out, opt_.exist_ok);
   opt_.out = dir_.string();
   fs::create_directories(dir_ / "weights");
   remove_stale_temp_files();
@@ -215,11 +295,11 @@ TrainResult Run::go() {
   train_src_ = make_batch_source(opt_, "train", true);
   val_src_ = make_batch_source(opt_, yaml_.has_split("val") ? "val" : "train", false);
   optim_ = make_optimizer(opt_.optimizer, make_groups(model_, opt_));
+  params_ = all_params(*optim_);
   sched_ = WarmupCosine{opt_.warmup_iters, opt_.epochs * train_src_->batches_per_epoch(), 1e-6};
-  if (opt_.ema == "blend") blend_ema_ = std::make_unique<BlendEma>(model_.yolo->state_dict());
-  else if (opt_.ema == "model") model_ema_ = std::make_unique<ModelEma>(model_.yolo->state_dict());
+  ema_ = make_ema(opt_.ema, model_.yolo->state_dict());
 
-  ResultsCsv csv(dir_ / "results.csv", kColumns);
+  ResultsCsv csv(dir_ / "results.csv", results_columns());
   if (opt_.resume) {
     resume();
     csv.load_existing();
@@ -245,16 +325,13 @@ TrainResult Run::go() {
     if (validated) {
       validate(s);
     } else {  // not measured this epoch: NaN in results.csv, skipped by the plot
-      const double nan = std::nan("");
-      s.precision = s.recall = s.map50 = s.map50_95 = nan;
-      s.val_box = s.val_cls = s.val_dfl = s.val_distill = s.val_cos = nan;
+      s.precision = s.recall = s.map50 = s.map50_95 = std::nan("");
+      s.val_loss = all_nan(model_.loss_names());
+      s.val_metrics = all_nan(metric_keys());
       s.fitness = -1;
     }
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const auto& g = optim_->groups();
-    csv.append({static_cast<double>(epoch + 1), elapsed, s.box, s.cls, s.dfl, s.distill, s.precision, s.recall,
-                s.map50, s.map50_95, s.val_box, s.val_cls, s.val_dfl, s.val_distill, s.val_cos, g[0].lr, g[1].lr,
-                g[2].lr});
+    csv.append(results_row(s, elapsed, optim_->groups()));
     plot_results((dir_ / "results.png").string(), csv.columns(), csv.rows());
     const bool improved = validated && s.fitness > best_fitness_;
     if (improved) {
@@ -272,8 +349,8 @@ TrainResult Run::go() {
 
 }  // namespace detail
 
-TrainResult train(const TrainOptions& opt) {
-  detail::Run run(opt);
+TrainResult train(const TrainOptions& opt, const TrainHooks& hooks) {
+  detail::Run run(opt, hooks);
   return run.go();
 }
 

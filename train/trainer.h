@@ -2,9 +2,8 @@
 // towards cached oracle features (spec auxft.md §2), in the ultralytics run
 // layout (args.yaml, results.csv, results.png, weights/{last,best}.safetensors).
 //
-// Per iteration: L = (7.5 L_box + 0.5 L_cls + 1.5 L_dfl)          (detection, as the reference: yo / B)
-//                  + sum_{i=1..3} [MSE + L1](R_i, O)              (distillation, unless --no-distill)
-//                  + [MSE + L1](ColMap(O), O)                      (optional ColMap)
+// Per iteration: the model's loss (train/training_model.h: detection, as the
+// reference yo / B, + distillation sum_i [MSE + L1](R_i, O) + optional ColMap),
 // then backward, gradient clipping (max norm 10), Adam(0.937, 0.999) with
 // warmup + cosine lr and weight decay scaled with lr, and the reference's
 // 0.6/0.4 blend EMA every 10 steps (or ultralytics' ModelEMA, or none).
@@ -15,6 +14,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -22,15 +22,22 @@
 #include "core/tensor.h"
 #include "train/detection_loss.h"
 #include "train/train_options.h"  // TrainOptions, write_args_yaml, resume_options
+#include "train/training_model.h"  // NamedValues, the loss and metric names
 
 namespace auxft::train {
 
+// One epoch as results.csv records it. The losses and the model's metrics are
+// named as TrainingModel::loss_names() / metric_names(); an epoch without
+// validation has NaN validation values and fitness -1.
 struct EpochSummary {
-  int64_t epoch = 0;  // 1-based
-  double box = 0, cls = 0, dfl = 0, distill = 0;
-  double precision = 0, recall = 0, map50 = 0, map50_95 = 0;
-  double val_box = 0, val_cls = 0, val_dfl = 0, val_distill = 0, val_cos = 0;
-  double fitness = 0;
+  int64_t epoch = 0;      // 1-based
+  NamedValues train_loss;  // running means over the epoch
+  double precision = 0, recall = 0, map50 = 0, map50_95 = 0;  // detection metrics (B)
+  NamedValues val_loss;
+  NamedValues val_metrics;  // e.g. "cos_sim"
+  double fitness = 0;       // 0.1 mAP50 + 0.9 mAP50-95
+  // The value named `name`; throws std::out_of_range naming it when absent.
+  static double value(const NamedValues& values, const std::string& name);
 };
 
 struct TrainResult {
@@ -39,10 +46,23 @@ struct TrainResult {
   std::string last, best;
 };
 
+// Calls into the training loop, for tests and tools; each is optional. A hook
+// that throws stops the run with its exception (validation's EMA weights are
+// swapped back first).
+struct TrainHooks {
+  // After the loss of each training batch, before its NaN/Inf check: may
+  // change the value checked (e.g. to NaN); what is back-propagated is not changed.
+  std::function<void(int64_t epoch, int64_t iter, double& loss)> on_loss;
+  // After each optimizer step and EMA update, with the parameters (e.g. to poison one).
+  std::function<void(int64_t epoch, int64_t iter, const std::vector<Tensor>& params)> on_batch_end;
+  // After each validation batch (batch: 1-based), while the validated weights are in the model.
+  std::function<void(int64_t batch)> on_val_batch_end;
+};
+
 // Runs the whole training. Throws std::invalid_argument on a bad option
 // (e.g. a non-finite or non-positive lr), std::runtime_error with a clear
 // message on bad input (missing files, stale or missing oracle entries, NaN
 // loss, a resume with changed options).
-TrainResult train(const TrainOptions& opt);
+TrainResult train(const TrainOptions& opt, const TrainHooks& hooks = {});
 
 }  // namespace auxft::train

@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <stdexcept>
+#include <string>
 #include <system_error>
 
 #include <signal.h>
@@ -72,10 +73,30 @@ void write_file_atomic(const fs::path& path, std::string_view bytes) {
   commit_file(tmp, path);
 }
 
+namespace {
+
+bool holds_exactly(const fs::path& path, std::string_view bytes) {
+  std::error_code ec;
+  const auto size = fs::file_size(path, ec);
+  if (ec || size != bytes.size()) return false;
+  std::ifstream in(path, std::ios::binary);
+  std::string buf(bytes.size(), '\0');
+  in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
+  return in.gcount() == static_cast<std::streamsize>(buf.size()) && buf == bytes;
+}
+
+}  // namespace
+
+bool write_file_if_changed(const fs::path& path, std::string_view bytes) {
+  if (holds_exactly(path, bytes)) return false;
+  write_file_atomic(path, bytes);
+  return true;
+}
+
 bool parse_temp_name(const std::string& filename, int64_t* pid) {
   const size_t at = filename.rfind(".tmp.");
   if (at == std::string::npos || at + 5 >= filename.size()) return false;
-  // "<pid>" or "<pid>.<counter>" (data/files.cpp adds a per-process counter).
+  // "<pid>" or "<pid>.<counter>" (the form older data/files.cpp writers left).
   int64_t v = 0;
   size_t i = at + 5;
   for (; i < filename.size() && filename[i] != '.'; ++i) {

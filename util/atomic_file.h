@@ -31,12 +31,18 @@ void commit_file(const std::filesystem::path& tmp, const std::filesystem::path& 
 // (disk full) or rename; nothing is left behind then.
 void write_file_atomic(const std::filesystem::path& path, std::string_view bytes);
 
+// write_file_atomic unless `path` already holds exactly `bytes`: then it writes
+// nothing (the file and its mtime stay) and returns false, so a re-run of a
+// dataset builder is a no-op. Returns true when it wrote. Throws as above.
+bool write_file_if_changed(const std::filesystem::path& path, std::string_view bytes);
+
 // Removes the temp files (parse_temp_name) in `dir` (not recursive) whose writer
 // is gone: no live process has that pid (a live one, this process included,
 // keeps its file). Returns how many were removed; a missing dir gives 0.
 int remove_stale_temp_files(const std::filesystem::path& dir);
 
-// True for a temp name "<anything>.tmp.<pid>" or "<anything>.tmp.<pid>.<n>"; sets *pid.
+// True for a temp name "<anything>.tmp.<pid>" or "<anything>.tmp.<pid>.<n>" (the
+// form older dataset writers left); sets *pid when pid is not null.
 bool parse_temp_name(const std::string& filename, int64_t* pid);
 
 }  // namespace auxft::util

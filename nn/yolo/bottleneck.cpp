@@ -1,6 +1,8 @@
 // Bottleneck (see nn/yolo/bottleneck.h).
 #include "nn/yolo/bottleneck.h"
 
+#include "nn/frozen/builder.h"
+
 namespace auxft::nn {
 
 Bottleneck::Bottleneck(int64_t c1, int64_t c2, bool shortcut, std::array<int64_t, 2> k, double e,
@@ -14,6 +16,11 @@ Bottleneck::Bottleneck(int64_t c1, int64_t c2, bool shortcut, std::array<int64_t
 Tensor Bottleneck::forward_impl(const Tensor& x) {
   Tensor y = cv2->forward(cv1->forward(x));
   return add ? auxft::add(x, y) : y;
+}
+
+int Bottleneck::emit(frozen::Builder& b, int x) const {
+  const int y = b.emit(*cv2, b.emit(*cv1, x));
+  return add ? b.add(frozen::Add{}, {x, y}, "add") : y;
 }
 
 }  // namespace auxft::nn

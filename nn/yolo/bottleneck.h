@@ -14,10 +14,11 @@
 
 namespace auxft::nn {
 
-class Bottleneck : public UnaryModule {
+class Bottleneck : public UnaryModule, public FreezableUnary {
  public:
   Bottleneck(int64_t c1, int64_t c2, bool shortcut = true, std::array<int64_t, 2> k = {3, 3}, double e = 0.5,
              Generator* gen = nullptr);
+  int emit(frozen::Builder& b, int x) const override;
 
   std::shared_ptr<Conv> cv1, cv2;
   bool add;  // ultralytics' attribute name: shortcut && c1 == c2

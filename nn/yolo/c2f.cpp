@@ -1,6 +1,8 @@
 // C2f (see nn/yolo/c2f.h).
 #include "nn/yolo/c2f.h"
 
+#include "nn/frozen/builder.h"
+
 namespace auxft::nn {
 
 C2f::C2f(int64_t c1, int64_t c2, int64_t n, bool shortcut, double e, Generator* gen)
@@ -19,6 +21,16 @@ Tensor C2f::forward_impl(const Tensor& x) {
     for (size_t i = 0; i < m->size(); ++i) y.push_back((*m)[i].forward(y.back()));
   }
   return cv2->forward(concat(y, 1));
+}
+
+int C2f::emit(frozen::Builder& b, int x) const {
+  const int y = b.emit(*cv1, x);
+  std::vector<int> ys{b.add(frozen::Slice{0, c}, {y}, "split0"), b.add(frozen::Slice{c, c}, {y}, "split1")};
+  {
+    const frozen::Builder::Scope in_m = b.enter(m->name());
+    for (size_t i = 0; i < m->size(); ++i) ys.push_back(b.emit(static_cast<const Bottleneck&>((*m)[i]), ys.back()));
+  }
+  return b.emit(*cv2, b.add(frozen::Concat{}, ys, "cat"));
 }
 
 }  // namespace auxft::nn

@@ -18,9 +18,11 @@
 
 namespace auxft::nn {
 
-class C2f : public UnaryModule {
+class C2f : public UnaryModule, public FreezableUnary {
  public:
   C2f(int64_t c1, int64_t c2, int64_t n = 1, bool shortcut = false, double e = 0.5, Generator* gen = nullptr);
+  // The same steps as forward: the split as two slices, one node group per Bottleneck.
+  int emit(frozen::Builder& b, int x) const override;
 
   int64_t c;  // hidden channels
   std::shared_ptr<Conv> cv1, cv2;

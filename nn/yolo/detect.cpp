@@ -6,6 +6,7 @@
 
 #include "core/autograd/grad_mode.h"
 #include "core/autograd/tape.h"
+#include "nn/frozen/builder.h"
 #include "nn/yolo/postprocess.h"
 
 namespace auxft::nn {
@@ -77,6 +78,25 @@ Detect::Output Detect::forward_impl(const std::vector<Tensor>& xs) {
   }
   if (!is_training()) out.y = decode(out.maps);
   return out;
+}
+
+std::vector<int> Detect::emit(frozen::Builder& b, const std::vector<int>& xs) const {
+  if (xs.size() != box_.size())
+    shape_error("Detect", "expected " + std::to_string(box_.size()) + " inputs, got " + std::to_string(xs.size()));
+  std::vector<int> maps;
+  for (size_t i = 0; i < xs.size(); ++i) {
+    int box = 0, cls = 0;
+    {
+      const frozen::Builder::Scope in_cv2 = b.enter(cv2->name());
+      box = b.emit(*box_[i], xs[i]);
+    }
+    {
+      const frozen::Builder::Scope in_cv3 = b.enter(cv3->name());
+      cls = b.emit(*cls_[i], xs[i]);
+    }
+    maps.push_back(b.add(frozen::Concat{}, {box, cls}, "cat" + std::to_string(i)));
+  }
+  return maps;
 }
 
 Tensor Detect::decode(const std::vector<Tensor>& maps) {

@@ -50,6 +50,9 @@ class Detect : public ForwardModule<DetectOutput(const std::vector<Tensor>&)> {
   Tensor decode(const std::vector<Tensor>& maps);
   // ultralytics' bias_init: box biases 1.0, class biases ln(5 / nc / (640 / s)^2).
   void bias_init();
+  // The per-level maps as frozen nodes (the decode is the runtime's, from
+  // nc, reg_max and stride; the DFL emits nothing).
+  std::vector<int> emit(frozen::Builder& b, const std::vector<int>& xs) const;
 
   int64_t nc, reg_max = 16, no;
   std::vector<double> stride{8.0, 16.0, 32.0};  // fixed for the P3-P5 layout (ultralytics probes it)

@@ -2,6 +2,7 @@
 #include "nn/yolo/sppf.h"
 
 #include "core/autograd/tape.h"
+#include "nn/frozen/builder.h"
 
 namespace auxft::nn {
 
@@ -24,6 +25,13 @@ Tensor SPPF::forward_impl(const Tensor& x) {
     y3 = max_pool2d(y2, pool);
   }
   return cv2->forward(concat({x1, y1, y2, y3}, 1));
+}
+
+int SPPF::emit(frozen::Builder& b, int x) const {
+  const int x1 = b.emit(*cv1, x);
+  const frozen::MaxPool mp{pool.kernel[0]};  // stride 1, padding k / 2, as pool
+  const int y1 = b.add(mp, {x1}, "m"), y2 = b.add(mp, {y1}, "m"), y3 = b.add(mp, {y2}, "m");
+  return b.emit(*cv2, b.add(frozen::Concat{}, {x1, y1, y2, y3}, "cat"));
 }
 
 }  // namespace auxft::nn

@@ -15,9 +15,10 @@
 
 namespace auxft::nn {
 
-class SPPF : public UnaryModule {
+class SPPF : public UnaryModule, public FreezableUnary {
  public:
   SPPF(int64_t c1, int64_t c2, int64_t k = 5, Generator* gen = nullptr);
+  int emit(frozen::Builder& b, int x) const override;
 
   std::shared_ptr<Conv> cv1, cv2;
   Pool2dParams pool;

@@ -7,6 +7,7 @@
 #include "core/autograd/grad_mode.h"
 #include "core/autograd/tape.h"
 #include "core/random.h"
+#include "nn/frozen/builder.h"
 
 namespace auxft::nn {
 
@@ -31,6 +32,12 @@ int64_t yolov8_channels(int64_t c, const YoloV8Scale& s) {
 int64_t yolov8_repeats(int64_t n, const YoloV8Scale& s) {
   // Python round (ties to even) is nearbyint in the default rounding mode.
   return n > 1 ? std::max<int64_t>(static_cast<int64_t>(std::nearbyint(double(n) * s.depth)), 1) : n;
+}
+
+char yolov8_scale_for_stem(int64_t channels) {
+  for (char s : {'n', 's', 'm', 'l', 'x'})
+    if (yolov8_channels(64, yolov8_scale(s)) == channels) return s;
+  return 0;
 }
 
 YoloV8::YoloV8(const YoloV8Options& opt) : opt_(opt) {
@@ -107,6 +114,21 @@ YoloV8Output YoloV8::forward_impl(const Tensor& x) {
   const Tensor o21 = l21_->forward(l20_->forward({l19_->forward(o18), p5}));
   Detect::Output d = l22_->forward({o15, o18, o21});
   return {{o15, o18, o21}, std::move(d.maps), std::move(d.y)};
+}
+
+// Line for line forward_impl (braced lists keep the node order left to right).
+YoloV8Values YoloV8::emit(frozen::Builder& b, int x) const {
+  const frozen::Builder::Scope in_model = b.enter(model_->name());
+  int y = b.emit(*l1_, b.emit(*l0_, x));
+  y = b.emit(*l3_, b.emit(*l2_, y));
+  const int p3 = b.emit(*l4_, y);
+  const int p4 = b.emit(*l6_, b.emit(*l5_, p3));
+  const int p5 = b.emit(*l9_, b.emit(*l8_, b.emit(*l7_, p4)));
+  const int h12 = b.emit(*l12_, b.emit(*l11_, std::vector<int>{b.emit(*l10_, p5), p4}));
+  const int o15 = b.emit(*l15_, b.emit(*l14_, std::vector<int>{b.emit(*l13_, h12), p3}));
+  const int o18 = b.emit(*l18_, b.emit(*l17_, std::vector<int>{b.emit(*l16_, o15), h12}));
+  const int o21 = b.emit(*l21_, b.emit(*l20_, std::vector<int>{b.emit(*l19_, o18), p5}));
+  return {{o15, o18, o21}, b.emit(*l22_, std::vector<int>{o15, o18, o21})};
 }
 
 }  // namespace auxft::nn

@@ -37,6 +37,9 @@ struct YoloV8Scale {
 YoloV8Scale yolov8_scale(char letter);
 int64_t yolov8_channels(int64_t c, const YoloV8Scale& s);  // width rule
 int64_t yolov8_repeats(int64_t n, const YoloV8Scale& s);   // depth rule
+// The scale whose stem (model.0) has this many output channels (16, 32, 48,
+// 64, 80 for n, s, m, l, x); 0 when none has.
+char yolov8_scale_for_stem(int64_t channels);
 
 struct YoloV8Options {
   char scale = 'n';
@@ -52,6 +55,12 @@ struct YoloV8Output {
   Tensor y;                   // eval mode: decoded [B, 4 + nc, A]
 };
 
+// The frozen-graph values (nn/frozen/graph.h) of the same outputs.
+struct YoloV8Values {
+  std::vector<int> feats;  // P3, P4, P5
+  std::vector<int> maps;   // raw Detect maps
+};
+
 // forward(x): x [B, 3, H, W], H and W multiples of 32, RGB in [0, 1].
 class YoloV8 : public ForwardModule<YoloV8Output(const Tensor&)> {
  public:
@@ -62,6 +71,8 @@ class YoloV8 : public ForwardModule<YoloV8Output(const Tensor&)> {
   std::string arch() const { return std::string("yolov8") + opt_.scale; }
   Detect& detect() const { return *l22_; }
   std::vector<int64_t> feature_channels() const;  // P3, P4, P5 widths
+  // The same layers as forward, as frozen nodes reading the image value x.
+  YoloV8Values emit(frozen::Builder& b, int x) const;
 
  private:
   YoloV8Options opt_;

@@ -9,6 +9,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -218,4 +219,68 @@ TEST(CliPersonalize, DetectFolderNamesSkippedImagesAndFailsWhenNoneIsUsable) {
   EXPECT_NE(r.output.find("x.jpg: skipped:"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("no image could be processed"), std::string::npos) << r.output;
   fs::remove_all(dir);
+}
+
+namespace {
+
+// A yolov8n of 2 classes ("cat", "dog") whose class-0 scores sit near 0.5
+// (many boxes at conf 0.25), whose class 1 never scores, and whose boxes are
+// about 2 strides wide (DFL bin 1), most inside the image.
+fs::path write_scoring_weights(const fs::path& dir) {
+  const fs::path p = dir / "scoring.safetensors";
+  auxft::nn::YoloV8 m({'n', 2, 4, true});
+  auxft::nn::NamedTensors state = m.state_dict();
+  for (auto& [k, t] : state)
+    if (k.rfind("model.22.cv3.", 0) == 0 && k.find(".2.bias") != std::string::npos) {
+      t.fill_(0.0);
+      t.data<float>()[1] = -30.0f;
+    } else if (k.rfind("model.22.cv2.", 0) == 0 && k.find(".2.bias") != std::string::npos) {
+      t.fill_(0.0);
+      for (int side = 0; side < 4; ++side) t.data<float>()[side * 16 + 1] = 10.0f;
+    }
+  auxft::nn::write_safetensors(p.string(), state, auxft::nn::yolov8_metadata(m, {"cat", "dog"}));
+  return p;
+}
+
+std::string file_bytes(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+}  // namespace
+
+// personalize detect and detect run one predict pipeline: on an image whose
+// long side is --imgsz the two letterboxes make the same canvas, so the boxes
+// (and, with the store's instance on the class that never scores, the
+// labels) are the same and the annotated images are byte for byte equal.
+TEST(CliPersonalize, DetectDrawsTheBoxesOfDetect) {
+  const fs::path dir = fresh_dir("personal_vs_detect");
+  const fs::path weights = write_scoring_weights(dir), store = dir / "store.json";
+  fs::create_directories(dir / "src");
+  cv::Mat img(48, 64, CV_8UC3, cv::Scalar(40, 90, 160));  // padded by 8 above and below
+  img(cv::Rect(30, 10, 28, 30)).setTo(cv::Scalar(0, 0, 255));
+  ASSERT_TRUE(cv::imwrite((dir / "src" / "a.png").string(), img));
+  CliRun r = run_cli({"personalize", "enroll", "--model", weights.string(), "--store", store.string(), "--image",
+                      (dir / "src" / "a.png").string(), "--box", "8,8,40,40", "--name", "my dog", "--coarse", "1",
+                      "--features", "last", "--imgsz", "64"},
+                     dir);
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run_cli({"detect", "--weights", weights.string(), "--source", (dir / "src").string(), "--imgsz", "64", "--out",
+               (dir / "detect").string()},
+              dir);
+  ASSERT_EQ(r.code, 0) << r.output;
+  r = run_cli({"personalize", "detect", "--model", weights.string(), "--store", store.string(), "--source",
+               (dir / "src").string(), "--imgsz", "64", "--out", (dir / "personal").string()},
+              dir);
+  ASSERT_EQ(r.code, 0) << r.output;
+  const std::string labels = file_bytes(dir / "detect" / "labels" / "a.txt");
+  const auto boxes = std::count(labels.begin(), labels.end(), '\n');
+  EXPECT_GT(boxes, 0) << "nothing detected: the comparison below would be vacuous";
+  size_t cats = 0;
+  for (size_t at = r.output.find(" cat "); at != std::string::npos; at = r.output.find(" cat ", at + 1)) ++cats;
+  EXPECT_EQ(static_cast<int64_t>(cats), boxes) << r.output;
+  const std::string a = file_bytes(dir / "detect" / "a.png"), b = file_bytes(dir / "personal" / "a.png");
+  ASSERT_FALSE(a.empty());
+  EXPECT_TRUE(a == b) << "personalize detect drew other boxes than detect";
+  EXPECT_FALSE(a == file_bytes(dir / "src" / "a.png"));  // boxes were drawn at all
 }

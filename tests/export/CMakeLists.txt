@@ -1,7 +1,7 @@
 file(GLOB EXPORT_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(EXPORT_TEST_SOURCES)
   add_executable(export_tests ${EXPORT_TEST_SOURCES})
-  # personalize: the checkpoint-validation tests also load through load_auxft_model.
+  # train: the tests write checkpoints with the trainer's writer (train/checkpoint.h).
   target_link_libraries(export_tests PRIVATE auxft_personalize auxft_export auxft_train auxft_gradcheck GTest::gtest_main)
   # The ONNX test loads our graph with OpenCV's DNN module.
   find_package(OpenCV REQUIRED COMPONENTS core dnn)

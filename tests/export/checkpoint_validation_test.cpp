@@ -20,7 +20,7 @@
 #include "nn/translator.h"
 #include "nn/yolo/yolov8.h"
 #include "nn/yolo/yolov8_io.h"
-#include "personalize/auxft_model.h"
+#include "export/detector.h"
 #include "tests/support/error_message.h"
 #include "tests/support/temp_dirs.h"
 
@@ -134,13 +134,13 @@ TEST(ExportValidation, HugeClassCountIsRefusedBeforeAllocating) {
     const std::string ckpt =
         write_checkpoint(std::string("nc_") + key + ".safetensors", "", {}, [&](Metadata& m) { m[key] = "1000000000000"; });
     expect_export_refused(ckpt, {key, "1000000000000"});
-    const std::string what = auxft::testing::error_message<std::runtime_error>([&] { personalize::load_auxft_model(ckpt); });  // was std::bad_alloc
+    const std::string what = auxft::testing::error_message<std::runtime_error>([&] { load_detector(ckpt); });  // was std::bad_alloc
     EXPECT_NE(what.find(key), std::string::npos) << what;
   }
 }
 
 TEST(ExportValidation, DetectLoaderRefusesHugeClassCountAndNameIndex) {
-  // `auxft detect` loads through nn::load_yolov8 (was std::bad_alloc for both).
+  // The plain weights loader nn::load_yolov8 (was std::bad_alloc for both).
   const std::string nc = write_checkpoint("detect_nc.safetensors", "", {}, [](Metadata& m) { m["auxft.nc"] = "1000000000000"; });
   const std::string nc_error = auxft::testing::error_message<std::runtime_error>([&] { nn::load_yolov8(nc); });
   EXPECT_NE(nc_error.find(nc), std::string::npos) << nc_error;
@@ -173,7 +173,7 @@ TEST(ExportValidation, HugeJsonNameIndexIsRefused) {
     m["auxft.names"] = R"({"0": "a", "99999999999": "b"})";
   });
   expect_export_refused(ckpt, {"auxft.names", "99999999999"});
-  const std::string what = auxft::testing::error_message<std::runtime_error>([&] { personalize::load_auxft_model(ckpt); });  // was std::bad_alloc
+  const std::string what = auxft::testing::error_message<std::runtime_error>([&] { load_detector(ckpt); });  // was std::bad_alloc
   EXPECT_NE(what.find("auxft.names"), std::string::npos) << what;
 }
 

@@ -22,16 +22,12 @@
 #include "nn/yolo/yolov8.h"
 #include "train/checkpoint.h"
 
+#include "tests/support/tensor_compare.h"
+
 namespace auxft::exporting {
 namespace {
 
-double max_abs_diff(const Tensor& a, const Tensor& b) {
-  EXPECT_EQ(a.shape(), b.shape());
-  const auto va = a.to_vector(), vb = b.to_vector();
-  double m = 0;
-  for (size_t i = 0; i < va.size() && i < vb.size(); ++i) m = std::max(m, std::fabs(va[i] - vb[i]));
-  return m;
-}
+using auxft::testing::max_abs_diff;
 
 struct Trained {
   std::shared_ptr<nn::YoloV8> yolo;
@@ -41,9 +37,11 @@ struct Trained {
 
 // A model whose BatchNorms have non-trivial statistics (the init's are the
 // identity, which would make folding trivially right).
-Trained make_model(nn::TranslatorVariant v) {
+Trained make_model(nn::TranslatorVariant v, char scale = 'n',
+                   nn::ResampleRule resample = nn::ResampleRule::reference) {
   Trained t;
   nn::YoloV8Options yo;
+  yo.scale = scale;
   yo.nc = 7;
   yo.seed = 11;
   t.yolo = std::make_shared<nn::YoloV8>(yo);
@@ -59,6 +57,7 @@ Trained make_model(nn::TranslatorVariant v) {
   }
   nn::TranslatorConfig tc;
   tc.variant = v;
+  tc.resample = resample;
   const auto ch = t.yolo->feature_channels();
   tc.in_channels = {ch[0], ch[1], ch[2]};
   t.tr = std::make_shared<nn::Translator>(tc, &g);
@@ -122,6 +121,20 @@ TEST(Export, FrozenMatchesTrainingGraph) {
   for (auto& kv : f.tensors) EXPECT_EQ(kv.first.find(".bn."), std::string::npos) << kv.first;
   expect_parity(t, fm, test_image(64, 1), "3x3 64x64");
   expect_parity(t, fm, test_image(96, 2), "3x3 96x96");
+}
+
+// yolov8s: twice the widths, the same repeats (1, 2, 2, 1 / 1); the graph
+// comes from the modules of the scale its stem width names. The paper's
+// resampling rule (mode from the size ratio) on the way.
+TEST(Export, FrozenMatchesTrainingGraphScaleS) {
+  Trained t = make_model(nn::TranslatorVariant::k5x5, 's', nn::ResampleRule::paper);
+  nn::NamedTensors keep;
+  for (auto& kv : t.state)
+    if (kv.first.find("num_batches_tracked") == std::string::npos && kv.first.find(".dfl.") == std::string::npos)
+      keep.push_back(kv);
+  FrozenModel fm(build_frozen_graph(fold_batchnorm(keep), 7, nn::ResampleRule::paper));
+  EXPECT_EQ(fm.feature_channels(), (std::array<int64_t, 3>{128, 256, 512}));
+  expect_parity(t, fm, test_image(64, 5), "s 5x5 64x64");
 }
 
 TEST(Export, NonlinearTranslatorAndExportedFileRoundTrip) {

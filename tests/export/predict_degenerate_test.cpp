@@ -6,6 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "data/letterbox.h"
+#include "export/detector_eager.h"
 #include "export/predict.h"
 #include "tests/support/data_test_util.h"
 
@@ -14,6 +15,9 @@ namespace {
 
 namespace fs = std::filesystem;
 using testing::fresh_dir;
+using exporting::list_sources;
+using exporting::PredictOptions;
+using exporting::PredictSummary;
 
 cv::Mat solid(int h, int w) { return cv::Mat(h, w, CV_8UC3, cv::Scalar(10, 20, 30)); }
 
@@ -54,12 +58,12 @@ TEST(PredictDegenerate, ThinAndEmptyImagesAreSkippedByNameTheRestDetected) {
   const std::vector<fs::path> files = list_sources(src.string());
   ASSERT_EQ(files.size(), 4u);
 
-  nn::YoloV8 model({'n', 2, 0, true});
+  exporting::EagerDetector model(std::make_shared<nn::YoloV8>(nn::YoloV8Options{'n', 2, 0, true}));
   PredictOptions opt;
   opt.imgsz = 64;  // thin still rounds to 0: 1 * 64 / 4000
   opt.nms.conf = 1e-7f;
   opt.out = fresh_dir("_out");
-  const PredictSummary s = predict_files(model, files, opt, nullptr);
+  const PredictSummary s = exporting::predict_files(model, files, opt, nullptr);
   EXPECT_EQ(s.done, 2);  // a_good and the 1x1 d_dot
   ASSERT_EQ(s.skipped.size(), 2u);
   EXPECT_EQ(s.skipped[0].rfind((src / "b_thin.png").string() + ": cannot use image '", 0), 0u) << s.skipped[0];

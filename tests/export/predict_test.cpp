@@ -14,12 +14,16 @@
 #include "data/image.h"
 #include "data/letterbox.h"
 #include "data/names.h"
+#include "export/detector_eager.h"
 #include "export/predict.h"
 #include "util/run_dir.h"
 
 namespace auxft::data {
 namespace {
 namespace fs = std::filesystem;
+using exporting::list_sources;
+using exporting::PredictOptions;
+using exporting::PredictSummary;
 
 cv::Mat solid(int h, int w) { return cv::Mat(h, w, CV_8UC3, cv::Scalar(10, 20, 30)); }
 
@@ -115,7 +119,7 @@ TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
   const std::vector<fs::path> files = list_sources(src.string());
   ASSERT_EQ(files.size(), 3u);  // notes.txt is not an image
 
-  nn::YoloV8 model({'n', 3, 5, true});
+  exporting::EagerDetector model(std::make_shared<nn::YoloV8>(nn::YoloV8Options{'n', 3, 5, true}));
   PredictOptions opt;
   opt.imgsz = 320;
   opt.nms.conf = 1e-7f;  // an untrained head scores ~1e-5: keep some boxes
@@ -126,7 +130,7 @@ TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
   EXPECT_EQ(opt.out, base);
   opt.save_raw = (opt.out / "raw.npy").string();
   opt.names = {"red", "blue"};  // class 2 falls back to class2
-  const PredictSummary s = predict_files(model, files, opt, nullptr);
+  const PredictSummary s = exporting::predict_files(model, files, opt, nullptr);
   EXPECT_EQ(s.done, 2);
   ASSERT_EQ(s.skipped.size(), 1u);
   EXPECT_NE(s.skipped[0].find("c_corrupt.jpg"), std::string::npos);
@@ -173,7 +177,14 @@ TEST(Predict, names_from_yaml_list_map_or_data_yaml) {
   std::ofstream(dir / "data.yaml") << "path: ../x\ntrain: images/train\nnames:\n  0: mug\n  1: pen\n";
   std::ofstream(dir / "bad.yaml") << "just a string\n";
   EXPECT_EQ(read_names_yaml((dir / "list.yaml").string()), (std::vector<std::string>{"cat", "dog"}));
-  EXPECT_EQ(read_names_yaml((dir / "map.yaml").string()), (std::vector<std::string>{"person", "", "car"}));
+  // A gap in the ids is an error, as in ultralytics check_class_names (data/names.h).
+  try {
+    read_names_yaml((dir / "map.yaml").string());
+    ADD_FAILURE() << "accepted ids 0, 2";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find((dir / "map.yaml").string() + ":1: 'names': ids must be 0..N-1, 1 is missing"),
+              std::string::npos) << e.what();
+  }
   EXPECT_EQ(read_names_yaml((dir / "data.yaml").string()), (std::vector<std::string>{"mug", "pen"}));
   EXPECT_THROW(read_names_yaml((dir / "bad.yaml").string()), std::runtime_error);
 }

@@ -12,7 +12,9 @@
 #include "datasets/synth.h"
 #include "nn/translator.h"
 #include "nn/yolo/yolov8.h"
-#include "personalize/auxft_model.h"
+#include "data/image.h"
+#include "export/detector.h"
+#include "export/detector_frozen.h"
 #include "personalize/episodic.h"
 #include "personalize/image_input.h"
 #include "train/checkpoint.h"
@@ -22,6 +24,7 @@ namespace auxft::personalize {
 namespace {
 
 namespace fs = std::filesystem;
+using exporting::load_detector;
 
 struct Fixture {
   std::string pod, model;
@@ -73,20 +76,20 @@ data::EvalSet open_pod(int support) {
 }
 
 TEST(Episodic, LoadsTheTrainerCheckpoint) {
-  const AuxftModel m = load_auxft_model(fixture().model);
-  EXPECT_EQ(m.yolo->nc(), 31);
-  ASSERT_TRUE(m.translator);
-  EXPECT_EQ(m.imgsz, 64);
-  EXPECT_EQ(m.names.size(), 31u);
-  EXPECT_EQ(m.names[1], "b");
-  EXPECT_EQ(m.names[2], "class2");
-  EXPECT_GT(m.num_parameters(true), m.num_parameters(false));
+  const auto m = load_detector(fixture().model);
+  EXPECT_EQ(m->nc(), 31);
+  ASSERT_TRUE(m->has_translator());
+  EXPECT_EQ(m->imgsz(), 64);
+  EXPECT_EQ(m->names().size(), 31u);
+  EXPECT_EQ(m->names()[1], "b");
+  EXPECT_EQ(m->names()[2], "class2");
+  EXPECT_GT(m->num_parameters(true), m->num_parameters(false));
 }
 
 TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
-  AuxftModel m = load_auxft_model(fixture().model);
+  const auto m = load_detector(fixture().model);
   const data::EvalSet set = open_pod(5);
-  FeatureExtractor fx(m, {});
+  FeatureExtractor fx(*m, {});
   EXPECT_EQ(fx.dim(), 384);
   FeatureCache cache(fx, 64, query_nms_options());
   EpisodicOptions eo;
@@ -108,12 +111,12 @@ TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
 }
 
 TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
-  AuxftModel m = load_auxft_model(fixture().model);
+  const auto m = load_detector(fixture().model);
   const data::EvalSet set = open_pod(1);
   for (const auto& [kind, dim] : {std::pair{FeatureKind::last, 256}, std::pair{FeatureKind::concat, 448}}) {
     FeatureOptions fo;
     fo.kind = kind;
-    FeatureExtractor fx(m, fo);
+    FeatureExtractor fx(*m, fo);
     EXPECT_EQ(fx.dim(), dim);
     FeatureCache cache(fx, 64, query_nms_options());
     EpisodicOptions eo;
@@ -130,26 +133,27 @@ TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
   }
   FeatureOptions fo;
   fo.kind = FeatureKind::oracle_single;
-  EXPECT_THROW(FeatureExtractor(m, fo), std::invalid_argument);  // needs an oracle
+  EXPECT_THROW(FeatureExtractor(*m, fo), std::invalid_argument);  // needs an oracle
 }
 
 TEST(Episodic, ExportedModelGivesTheSameVectors) {
   const std::string out = fs::path(fixture().model).replace_extension(".auxft.safetensors").string();
   exporting::export_safetensors(fixture().model, out);
-  AuxftModel ck = load_auxft_model(fixture().model), fz = load_auxft_model(out);
-  ASSERT_TRUE(fz.frozen);
-  EXPECT_EQ(fz.nc(), 31);
-  EXPECT_EQ(fz.imgsz, 64);
-  EXPECT_EQ(fz.feature_channels(), ck.feature_channels());
-  EXPECT_EQ(fz.r1_channels(), 384);
-  EXPECT_EQ(fz.num_parameters(true), ck.num_parameters(true) - ck.num_parameters(false) + fz.num_parameters(false));
-  const PreparedImage img = prepare_image(fs::path(fixture().pod) / "train" / "images" / "mug1_0.jpg", 64);
+  const auto ck = load_detector(fixture().model), fz = load_detector(out);
+  ASSERT_NE(dynamic_cast<exporting::FrozenDetector*>(fz.get()), nullptr);
+  EXPECT_EQ(fz->nc(), 31);
+  EXPECT_EQ(fz->imgsz(), 64);
+  EXPECT_EQ(fz->feature_channels(), ck->feature_channels());
+  EXPECT_EQ(fz->r1_channels(), 384);
+  EXPECT_EQ(fz->num_parameters(true), ck->num_parameters(true) - ck->num_parameters(false) + fz->num_parameters(false));
+  const exporting::NetworkInput img = exporting::prepare_input(
+      data::read_image((fs::path(fixture().pod) / "train" / "images" / "mug1_0.jpg").string()), eval_input(64));
   for (FeatureKind kind : {FeatureKind::auxft, FeatureKind::concat}) {
     FeatureOptions fo;
     fo.kind = kind;
-    FeatureExtractor a(ck, fo), b(fz, fo);
-    a.run(img.x, query_nms_options());
-    b.run(img.x, query_nms_options());
+    FeatureExtractor a(*ck, fo), b(*fz, fo);
+    a.run(img, query_nms_options());
+    b.run(img, query_nms_options());
     PixelBox box{10, 12, 40, 50}, box2 = box;
     const auto va = a.vector(box), vb = b.vector(box2);
     ASSERT_EQ(va.size(), vb.size());
@@ -160,13 +164,14 @@ TEST(Episodic, ExportedModelGivesTheSameVectors) {
 }
 
 TEST(Episodic, MaskExtraAndSquareBoxes) {
-  AuxftModel m = load_auxft_model(fixture().model);
+  const auto m = load_detector(fixture().model);
   FeatureOptions fo;
   fo.kind = FeatureKind::last;
   fo.keep_classes = {3, 10};
-  FeatureExtractor fx(m, fo);
-  const PreparedImage img = prepare_image(fs::path(fixture().pod) / "train" / "images" / "mug1_0.jpg", 64);
-  const auto dets = fx.run(img.x, query_nms_options());
+  FeatureExtractor fx(*m, fo);
+  const exporting::NetworkInput img = exporting::prepare_input(
+      data::read_image((fs::path(fixture().pod) / "train" / "images" / "mug1_0.jpg").string()), eval_input(64));
+  const auto dets = fx.run(img, query_nms_options()).on_input;
   ASSERT_FALSE(dets.empty());
   for (const auto& d : dets) EXPECT_TRUE(d.cls == 3 || d.cls == 10) << d.cls;
   // Square of side r (w + h)/2 around the centre: 20x10 at (10, 20) -> 15x15, x2 -> 30x30.
@@ -181,23 +186,24 @@ TEST(Episodic, MaskExtraAndSquareBoxes) {
 TEST(Episodic, CanvasOriginalRoundTrip) {
   // A 100 x 50 (w x h) image on a 64 canvas: resized 64 x 32, top pad 16.
   cv::Mat img(50, 100, CV_8UC3, cv::Scalar(10, 20, 30));
-  const PreparedImage p = prepare_image(img, 64);
-  EXPECT_EQ(p.lb.resized_w, 64);
-  EXPECT_EQ(p.lb.resized_h, 32);
-  EXPECT_EQ(p.lb.top, 16);
+  const exporting::NetworkInput in = exporting::prepare_input(img, eval_input(64));
+  const data::Letterbox& lb = in.geometry.lb;
+  EXPECT_EQ(lb.resized_w, 64);
+  EXPECT_EQ(lb.resized_h, 32);
+  EXPECT_EQ(lb.top, 16);
   const data::Box b{0, 0.5f, 0.5f, 0.4f, 0.2f};  // original pixels (30, 20)-(70, 30)
-  const PixelBox c = label_to_canvas(b, p.lb);
+  const PixelBox c = label_to_canvas(b, lb);
   EXPECT_NEAR(c.x0, 19.2, 1e-4);
   EXPECT_NEAR(c.y0, 16 + 12.8, 1e-4);
-  const PixelBox o = canvas_to_original(c, p.lb);
+  const PixelBox o = canvas_to_original(c, lb);
   EXPECT_NEAR(o.x0, 30, 1e-4);
   EXPECT_NEAR(o.y0, 20, 1e-4);
   EXPECT_NEAR(o.x1, 70, 1e-4);
   EXPECT_NEAR(o.y1, 30, 1e-4);
-  const PixelBox back = original_to_canvas(o, p.lb);
+  const PixelBox back = original_to_canvas(o, lb);
   EXPECT_NEAR(back.x1, c.x1, 1e-4);
   // Clipping to the image.
-  const PixelBox clipped = canvas_to_original({-5, 0, 70, 64}, p.lb);
+  const PixelBox clipped = canvas_to_original({-5, 0, 70, 64}, lb);
   EXPECT_FLOAT_EQ(clipped.x0, 0);
   EXPECT_FLOAT_EQ(clipped.y0, 0);
   EXPECT_FLOAT_EQ(clipped.x1, 100);

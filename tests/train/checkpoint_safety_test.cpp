@@ -97,9 +97,10 @@ std::vector<std::string> temp_files(const fs::path& run) {
 }
 
 // Trains epoch 1, then a NaN loss at the first iteration of epoch 2 stops the run.
-void stop_after_epoch_one(TrainOptions o) {
-  o.loss_injection = [](int64_t epoch, int64_t) { return epoch == 1 ? std::nan("") : 0.0; };
-  EXPECT_THROW(train(o), std::runtime_error);
+void stop_after_epoch_one(const TrainOptions& o) {
+  TrainHooks hooks;
+  hooks.on_loss = [](int64_t epoch, int64_t, double& loss) { loss += epoch == 1 ? std::nan("") : 0.0; };
+  EXPECT_THROW(train(o, hooks), std::runtime_error);
   ASSERT_EQ(meta_epoch(weights(o, "last_state.safetensors")), "1");
 }
 
@@ -129,14 +130,15 @@ TEST(TrainerSafety, nan_loss_keeps_the_checkpoint_of_the_last_completed_epoch) {
   TrainOptions o = quick_run("nan_keeps");
   o.epochs = 3;
   std::string last_before, state_before;
-  o.after_step = [&](int64_t epoch, int64_t iter, const std::vector<Tensor>& params) {
+  TrainHooks hooks;
+  hooks.on_batch_end = [&](int64_t epoch, int64_t iter, const std::vector<Tensor>& params) {
     if (epoch != 1 || iter != 0) return;
     last_before = read_bytes(weights(o, "last.safetensors"));
     state_before = read_bytes(weights(o, "last_state.safetensors"));
     poison(params);  // the next forward gives a NaN loss
   };
   try {
-    train(o);
+    train(o, hooks);
     FAIL() << "trained on through a NaN loss";
   } catch (const std::runtime_error& e) {
     const std::string msg = e.what();
@@ -149,7 +151,6 @@ TEST(TrainerSafety, nan_loss_keeps_the_checkpoint_of_the_last_completed_epoch) {
   expect_finite_file(weights(o, "last.safetensors"));
   expect_finite_file(weights(o, "last_state.safetensors"));
   // And the run resumes from it to the end.
-  o.after_step = nullptr;
   o.resume = true;
   train(o);
   EXPECT_EQ(meta_epoch(weights(o, "last.safetensors")), "3");
@@ -161,13 +162,14 @@ TEST(TrainerSafety, nan_weights_at_the_end_of_an_epoch_are_never_saved) {
   TrainOptions o = quick_run("nan_weights");
   o.epochs = 3;
   std::string state_before;
-  o.after_step = [&](int64_t epoch, int64_t iter, const std::vector<Tensor>& params) {
+  TrainHooks hooks;
+  hooks.on_batch_end = [&](int64_t epoch, int64_t iter, const std::vector<Tensor>& params) {
     if (epoch != 1 || iter != 1) return;
     state_before = read_bytes(weights(o, "last_state.safetensors"));
     poison(params);
   };
   try {
-    train(o);
+    train(o, hooks);
     FAIL() << "saved or trained on with NaN weights";
   } catch (const std::runtime_error& e) {
     const std::string msg = e.what();
@@ -183,11 +185,12 @@ TEST(TrainerSafety, nan_weights_at_the_end_of_an_epoch_are_never_saved) {
 TEST(TrainerSafety, nan_weights_in_the_first_epoch_write_nothing) {
   TrainOptions o = quick_run("nan_first");
   fs::remove_all(o.out);
-  o.after_step = [](int64_t epoch, int64_t iter, const std::vector<Tensor>& params) {
+  TrainHooks hooks;
+  hooks.on_batch_end = [](int64_t epoch, int64_t iter, const std::vector<Tensor>& params) {
     if (epoch == 0 && iter == 0) poison(params);
   };
   try {
-    train(o);
+    train(o, hooks);
     FAIL() << "trained on through a NaN loss";
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("nothing saved"), std::string::npos) << e.what();
@@ -283,14 +286,15 @@ TEST(TrainerResume, lost_last_and_best_are_rewritten_from_the_state) {
   fs::remove(weights(o, "best.safetensors"));
   o.resume = true;
   bool checked = false;
-  o.after_step = [&](int64_t epoch, int64_t iter, const std::vector<Tensor>&) {
+  TrainHooks hooks;
+  hooks.on_batch_end = [&](int64_t epoch, int64_t iter, const std::vector<Tensor>&) {
     if (epoch != 1 || iter != 0) return;
     checked = true;
     EXPECT_TRUE(read_bytes(weights(o, "last.safetensors")) == last_before) << "last.safetensors not rewritten as it was";
     ASSERT_TRUE(fs::exists(weights(o, "best.safetensors")));
     EXPECT_EQ(meta_epoch(weights(o, "best.safetensors")), "1");
   };
-  train(o);
+  train(o, hooks);
   EXPECT_TRUE(checked);
   expect_same_tensors(weights(straight_run(), "last.safetensors"), weights(o, "last.safetensors"));
   expect_finite_file(weights(o, "best.safetensors"));

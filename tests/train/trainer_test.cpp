@@ -37,10 +37,11 @@ TEST(Trainer, overfits_eight_images_and_distills) {
   o.augment = false;
   TrainResult r = train(o);
   const EpochSummary& last = r.epochs.back();
+  const double val_cos = EpochSummary::value(last.val_metrics, "cos_sim");
   std::printf("overfit: %d epochs: mAP50 %.3f mAP50-95 %.3f cos(R1,O) %.3f\n", static_cast<int>(o.epochs), last.map50,
-              last.map50_95, last.val_cos);
+              last.map50_95, val_cos);
   EXPECT_GE(last.map50, 0.9);
-  EXPECT_GT(last.val_cos, 0.8);
+  EXPECT_GT(val_cos, 0.8);
   EXPECT_TRUE(fs::exists(fs::path(r.run_dir) / "results.csv"));
   EXPECT_TRUE(fs::exists(fs::path(r.run_dir) / "results.png"));
   EXPECT_TRUE(fs::exists(r.best));
@@ -68,10 +69,10 @@ TEST(Trainer, resume_continues_bit_for_bit) {
   a.epochs = 2;
   a.ema = "blend";
   // First run: stop after epoch 1 by making the second epoch fail before its first step.
-  a.loss_injection = [](int64_t epoch, int64_t) { return epoch == 1 ? std::nan("") : 0.0; };
-  EXPECT_THROW(train(a), std::runtime_error);
+  TrainHooks nan_in_epoch_two;
+  nan_in_epoch_two.on_loss = [](int64_t epoch, int64_t, double& loss) { loss += epoch == 1 ? std::nan("") : 0.0; };
+  EXPECT_THROW(train(a, nan_in_epoch_two), std::runtime_error);
   // The NaN stop kept epoch 1's checkpoint; resume from it.
-  a.loss_injection = nullptr;
   a.resume = true;
   train(a);
   expect_same_tensors(f.dir / "runs" / "straight" / "weights" / "last.safetensors",
@@ -92,9 +93,10 @@ TEST(Trainer, nan_loss_stops_with_a_usable_checkpoint) {
   TrainOptions o = small_run(f, "nan");
   o.batch = 2;
   o.epochs = 3;
-  o.loss_injection = [](int64_t epoch, int64_t iter) { return epoch == 0 && iter == 1 ? std::nan("") : 0.0; };
+  TrainHooks hooks;
+  hooks.on_loss = [](int64_t epoch, int64_t iter, double& loss) { loss += epoch == 0 && iter == 1 ? std::nan("") : 0.0; };
   try {
-    train(o);
+    train(o, hooks);
     FAIL() << "training went on through a NaN loss";
   } catch (const std::runtime_error& e) {
     const std::string msg = e.what();

@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <csignal>
 #include <cstdlib>
 #include <fstream>
@@ -66,6 +67,26 @@ TEST(AtomicFile, FailureNamesTheFileAndLeavesTheOldOne) {
   fs::remove_all(d);
 }
 
+// The skip-if-same variant the dataset builders use: a re-run with the same
+// bytes leaves the file (and its mtime) alone and says so.
+TEST(AtomicFile, WriteIfChangedSkipsIdenticalContent) {
+  const fs::path d = fresh_dir("changed");
+  const fs::path f = d / "sub" / "labels.txt";
+  EXPECT_TRUE(util::write_file_if_changed(f, "0 0.5 0.5 0.1 0.1\n"));
+  EXPECT_EQ(slurp(f), "0 0.5 0.5 0.1 0.1\n");
+  const auto old_time = fs::file_time_type::clock::now() - std::chrono::hours(1);
+  fs::last_write_time(f, old_time);
+  EXPECT_FALSE(util::write_file_if_changed(f, "0 0.5 0.5 0.1 0.1\n"));
+  EXPECT_EQ(fs::last_write_time(f), old_time);  // not rewritten
+  EXPECT_TRUE(util::write_file_if_changed(f, "0 0.5 0.5 0.1 0.2\n"));  // same size, other bytes
+  EXPECT_EQ(slurp(f), "0 0.5 0.5 0.1 0.2\n");
+  EXPECT_TRUE(util::write_file_if_changed(f, ""));  // shorter
+  EXPECT_EQ(slurp(f), "");
+  EXPECT_FALSE(util::write_file_if_changed(f, ""));
+  EXPECT_EQ(count_entries(d / "sub"), 1);
+  fs::remove_all(d);
+}
+
 TEST(AtomicFile, ParsesTempNames) {
   int64_t pid = 0;
   EXPECT_TRUE(util::parse_temp_name("last.safetensors.tmp.1234", &pid));
@@ -74,7 +95,7 @@ TEST(AtomicFile, ParsesTempNames) {
   EXPECT_FALSE(util::parse_temp_name("a.tmp.", &pid));
   EXPECT_FALSE(util::parse_temp_name("a.tmp.12x", &pid));
   EXPECT_FALSE(util::parse_temp_name("a.tmp.99999999999999999999", &pid));
-  EXPECT_TRUE(util::parse_temp_name(".labels.txt.tmp.77.3", &pid));  // data/files.cpp's form
+  EXPECT_TRUE(util::parse_temp_name(".labels.txt.tmp.77.3", &pid));  // older dataset writers' form
   EXPECT_EQ(pid, 77);
   EXPECT_FALSE(util::parse_temp_name("a.tmp.77.", &pid));
   EXPECT_FALSE(util::parse_temp_name("a.tmp.77.x", &pid));

@@ -1,14 +1,15 @@
-#include "train/run_dir.h"
+#include "train/results_csv.h"
 
 #include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
 
+#include "util/atomic_file.h"
+
 namespace auxft::train {
 
 namespace fs = std::filesystem;
-
 
 std::string format_g6(double v) {
   char buf[64];
@@ -64,7 +65,7 @@ void ResultsCsv::append(const std::vector<double>& row) {
     for (size_t i = 0; i < r.size(); ++i) text += (i ? "," : "") + format_g6(r[i]);
     text += "\n";
   }
-  write_file_atomic(path_, text);
+  util::write_file_atomic(path_, text);
 }
 
 }  // namespace auxft::train

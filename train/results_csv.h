@@ -1,26 +1,14 @@
-// The ultralytics run-directory conventions (ecosystem.md §1.4-1.5):
-// runs/<task>/<name> incremented to name2, name3, ... unless exist_ok;
-// results.csv with one row per epoch (header once, values as %.6g), each
-// write atomic (temp file + rename) so an interrupted run never leaves a
-// truncated file.
+// results.csv of a training run (ecosystem.md §1.5): one row per epoch, the
+// header once, values as Python's '%.6g'; every write rewrites the whole file
+// atomically (util/atomic_file.h), so an interrupted run never leaves a
+// truncated file. The run folder itself is util/run_dir.h.
 #pragma once
 
 #include <filesystem>
-#include <map>
 #include <string>
 #include <vector>
 
-#include "util/atomic_file.h"
-#include "util/run_dir.h"
-
 namespace auxft::train {
-
-// "runs/train/exp" -> itself if absent (or exist_ok), else the first free
-// "runs/train/exp2", "exp3", ... (util/run_dir.h).
-using util::increment_run_dir;
-
-// Writes through a temp file + rename (util/atomic_file.h); throws on failure.
-using util::write_file_atomic;
 
 class ResultsCsv {
  public:

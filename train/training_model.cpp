@@ -1,0 +1,82 @@
+#include "train/training_model.h"
+
+#include <stdexcept>
+
+#include "core/ops/ops.h"
+#include "nn/checkpoint_keys.h"
+#include "train/distillation_loss.h"
+
+namespace auxft::train {
+namespace {
+
+std::vector<Tensor> translate(nn::Translator& translator, const std::vector<Tensor>& feats, const Tensor& oracle) {
+  auto R = translator.forward(feats, {oracle.size(2), oracle.size(3)});
+  return {R[0], R[1], R[2]};
+}
+
+}  // namespace
+
+const std::vector<std::string>& TrainingModel::loss_names() {
+  static const std::vector<std::string> names{"box", "cls", "dfl", "distill"};
+  return names;
+}
+
+const std::vector<ModelMetric>& TrainingModel::metric_names() {
+  static const std::vector<ModelMetric> names{{"cos_sim", "cos(R1,O)"}};
+  return names;
+}
+
+DetectionLossConfig TrainingModel::detection_loss_config() const {
+  DetectionLossConfig cfg;
+  cfg.nc = yolo->nc();
+  return cfg;
+}
+
+ModelLoss TrainingModel::loss(const TrainBatch& b) {
+  nn::YoloV8Output out = yolo->forward(b.images);
+  DetectionLossResult det = detection_loss(out.maps, b.targets, detection_loss_config());
+  const double B = static_cast<double>(b.images.size(0));
+  ModelLoss loss;
+  loss.total = det.total * (1.0 / B);  // the reference back-propagates yo / batch_per_gpu
+  double distill = 0;
+  if (translator) {
+    if (!b.oracle.defined()) throw std::runtime_error("train: distillation needs oracle targets (--oracle-cache)");
+    Tensor d = distillation_loss(translate(*translator, out.feats, b.oracle), b.oracle);
+    if (colmap) d = add(d, nn::reconstruction_loss(colmap->reconstruct(b.oracle), b.oracle));
+    distill = d.item();
+    loss.total = add(loss.total, d);
+  }
+  loss.items = {{"box", det.box}, {"cls", det.cls}, {"dfl", det.dfl}, {"distill", distill}};
+  return loss;
+}
+
+ModelEvaluation TrainingModel::evaluate(const TrainBatch& b) {
+  nn::YoloV8Output out = yolo->forward(b.images);
+  DetectionLossResult det = detection_loss(out.maps, b.targets, detection_loss_config());
+  ModelEvaluation ev;
+  ev.losses = {{"box", det.box}, {"cls", det.cls}, {"dfl", det.dfl}};
+  if (translator && b.oracle.defined()) {
+    const std::vector<Tensor> R = translate(*translator, out.feats, b.oracle);
+    ev.losses.emplace_back("distill", distillation_loss(R, b.oracle).item());
+    ev.metrics.emplace_back("cos_sim", mean_cosine_similarity(R[0], b.oracle));
+  }
+  ev.predictions = out.y;
+  return ev;
+}
+
+nn::NamedTensors TrainingModel::state_dict() const {
+  nn::NamedTensors all = yolo->state_dict();
+  if (translator)
+    for (auto& kv : translator->state_dict()) all.push_back(kv);
+  if (colmap)
+    for (auto& [k, t] : colmap->state_dict()) all.emplace_back(nn::ckpt::kColMapPrefix + k, t);
+  return all;
+}
+
+void TrainingModel::train(bool on) {
+  yolo->train(on);
+  if (translator) translator->train(on);
+  if (colmap) colmap->train(on);
+}
+
+}  // namespace auxft::train

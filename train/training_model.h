@@ -1,0 +1,72 @@
+// The model being trained (spec auxft.md §2) and its loss: the YOLOv8
+// detector, the Translator distilled towards the oracle features and the
+// optional ColMap. The trainer knows the losses and metrics only by the names
+// below: its progress bar, results.csv columns and epoch summaries are built
+// from them (as ultralytics' trainer uses its model's loss_names).
+// State-dict names do not collide ("model.*", "fmap*", "colmap.*").
+#pragma once
+
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/tensor.h"
+#include "nn/module.h"
+#include "nn/translator.h"
+#include "nn/yolo/yolov8.h"
+#include "train/batch_source.h"
+#include "train/detection_loss.h"
+
+namespace auxft::train {
+
+using NamedValues = std::vector<std::pair<std::string, double>>;
+
+// One training batch's loss.
+struct ModelLoss {
+  Tensor total;       // the tensor to back-propagate
+  NamedValues items;  // the logged values, named and ordered as loss_names()
+};
+
+// One validation batch.
+struct ModelEvaluation {
+  NamedValues losses;   // as loss_names(); "distill" only when distilling with oracle targets
+  NamedValues metrics;  // as metric_names(); only when distilling with oracle targets
+  Tensor predictions;   // the decoded detections [B, 4 + nc, A], for NMS
+};
+
+// A validation metric of the model's own (not a detection metric).
+struct ModelMetric {
+  std::string name;   // results.csv's "val/<name>"
+  std::string label;  // the validation table's column header
+};
+
+struct TrainingModel {
+  std::shared_ptr<nn::YoloV8> yolo;
+  std::shared_ptr<nn::Translator> translator;  // null without distillation
+  std::shared_ptr<nn::ColMap> colmap;          // null unless --colmap
+
+  // The logged loss items, in this order: the detection losses "box", "cls",
+  // "dfl" (gains applied) and the distillation loss "distill" (0 without a
+  // Translator). results.csv names them "train/<name>_loss", "val/<name>_loss".
+  static const std::vector<std::string>& loss_names();
+  // "cos_sim": the mean cosine similarity between R_1 and the oracle.
+  static const std::vector<ModelMetric>& metric_names();
+
+  // Training-mode forward and loss:
+  //   total = (7.5 box + 0.5 cls + 1.5 dfl)      (the reference's yo / batch)
+  //         + distillation_loss(R, O)            (with a Translator)
+  //         + [MSE + L1](ColMap(O), O)           (with a ColMap; logged in "distill")
+  // Throws std::runtime_error when distilling without oracle targets.
+  ModelLoss loss(const TrainBatch& b);
+  // Forward in the current mode (validation: eval mode, no gradients), the
+  // detection losses, and with oracle targets the distillation loss (without
+  // the ColMap term) and cos_sim.
+  ModelEvaluation evaluate(const TrainBatch& b);
+
+  nn::NamedTensors state_dict() const;
+  void train(bool on);
+  DetectionLossConfig detection_loss_config() const;  // the default gains, the detector's nc
+};
+
+}  // namespace auxft::train
