@@ -40,18 +40,18 @@ void run_cache_oracle(const CacheOracleArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   const std::vector<std::string> splits = split_list(a.splits);
   if (splits.empty()) throw std::invalid_argument("--splits: no split named");
-  std::unique_ptr<nn::Oracle> oracle = nn::make_oracle(a.oracle, a.weights);
-  const nn::OracleInfo& info = oracle->info();
-  data::CacheConfig cfg;
+  std::unique_ptr<oracle::Oracle> oracle = oracle::make_oracle(a.oracle, a.weights);
+  const oracle::OracleInfo& info = oracle->info();
+  oracle::CacheConfig cfg;
   cfg.oracle = info;
   cfg.imgsz = a.imgsz;
   cfg.resize = a.resize;
   cfg.shard_size = a.shard_size;
-  data::check_cache_config(cfg);  // --imgsz, --shard-size, --resize, before scanning the dataset
+  oracle::check_cache_config(cfg);  // --imgsz, --shard-size, --resize, before scanning the dataset
 
   std::string root;
-  const std::vector<data::CacheImage> images = data::plan_cache_images(a.data, splits, &root);
-  data::CacheWriteOptions opt;
+  const std::vector<oracle::CacheImage> images = oracle::plan_cache_images(a.data, splits, &root);
+  oracle::CacheWriteOptions opt;
   opt.batch = a.batch;
   opt.overwrite = a.overwrite;
   opt.data_yaml = data::fs::weakly_canonical(a.data).string();
@@ -61,7 +61,7 @@ void run_cache_oracle(const CacheOracleArgs& a) {
                images.size(), a.splits.c_str(), a.out.c_str(), info.name.c_str(), info.output.c_str(),
                info.normalisation.c_str(), static_cast<long long>(info.channels),
                static_cast<long long>(a.imgsz / info.patch), static_cast<long long>(a.imgsz / info.patch));
-  const data::CacheWriteReport rep = data::write_oracle_cache(a.out, cfg, images, *oracle, opt);
+  const oracle::CacheWriteReport rep = oracle::write_oracle_cache(a.out, cfg, images, *oracle, opt);
   std::fprintf(stderr, "cache-oracle: %s in %.1f s\n", rep.summary().c_str(), rep.seconds);
 }
 

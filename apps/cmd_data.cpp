@@ -24,7 +24,7 @@ std::vector<std::string> split_commas(const std::string& s) {
 }
 
 void add_synth(CLI::App& data) {
-  auto opt = std::make_shared<data::SynthOptions>();
+  auto opt = std::make_shared<datasets::SynthOptions>();
   CLI::App* cmd = data.add_subcommand("synth", "render the synthetic benchmark (OpenImages layout + POD layout)");
   cmd->add_option("--out", opt->out, "output folder")->required();
   cmd->add_option("--seed", opt->seed, "random seed (same seed, same files)")->capture_default_str();
@@ -36,7 +36,7 @@ void add_synth(CLI::App& data) {
   cmd->add_flag("--quiet", opt->quiet, "no progress output");
   cmd->callback([opt] {
     const auto t0 = std::chrono::steady_clock::now();
-    const data::SynthReport r = data::generate_synth(*opt);
+    const datasets::SynthReport r = datasets::generate_synth(*opt);
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     std::printf("pre-training set (OpenImages layout): %s\n", r.openimages_dir.c_str());
     for (const auto& sp : r.splits) {
@@ -57,7 +57,7 @@ void add_synth(CLI::App& data) {
 }
 
 void add_openimages(CLI::App& data) {
-  auto opt = std::make_shared<data::OpenImagesOptions>();
+  auto opt = std::make_shared<datasets::OpenImagesOptions>();
   auto splits = std::make_shared<std::string>();
   auto place = std::make_shared<std::string>("auto");
   CLI::App* cmd = data.add_subcommand("openimages", "import OpenImages boxes as the AuXFT 31-class YOLO dataset");
@@ -80,8 +80,8 @@ void add_openimages(CLI::App& data) {
       opt->splits_given = true;
     }
     opt->place = data::parse_place_mode(*place);
-    const data::OpenImagesReport r = data::import_openimages(*opt);
-    std::printf("%s", data::format_report(r).c_str());
+    const datasets::OpenImagesReport r = datasets::import_openimages(*opt);
+    std::printf("%s", datasets::format_report(r).c_str());
   });
 }
 

@@ -57,13 +57,13 @@ void run_fewshot(const FewshotArgs& a) {
   const int imgsz = a.imgsz > 0 ? a.imgsz : static_cast<int>(model->imgsz());
   if (imgsz % 32 != 0) throw std::invalid_argument("--imgsz " + std::to_string(imgsz) + " must be a multiple of 32");
 
-  data::EvalSetOptions so;
+  personalize::EvalSetOptions so;
   std::string root = a.root;
   if (a.dataset == "synth") {
     if (fs::exists(fs::path(root) / "pod" / "data.yaml")) root = (fs::path(root) / "pod").string();
-    so.kind = data::EvalSetKind::kPOD;
+    so.kind = personalize::EvalSetKind::kPOD;
   } else {
-    so.kind = data::parse_eval_set_kind(a.dataset);
+    so.kind = personalize::parse_eval_set_kind(a.dataset);
   }
   so.root = root;
   so.meta = a.meta;
@@ -73,7 +73,7 @@ void run_fewshot(const FewshotArgs& a) {
   const auto feature_list = split_list(a.features);
   const auto learner_list = split_list(a.learner);
 
-  std::unique_ptr<nn::Oracle> oracle;
+  std::unique_ptr<oracle::Oracle> oracle;
   std::vector<pz::ReportRow> rows;
   const auto t_start = std::chrono::steady_clock::now();
   for (const std::string& fname : feature_list) {
@@ -83,9 +83,9 @@ void run_fewshot(const FewshotArgs& a) {
     fo.exclusive_end = a.exclusive_end;
     if (a.mask_extra) {  // valid_coarse does not depend on the shots
       so.support = shot_list.front();
-      fo.keep_classes = data::EvalSet::open(so).meta().valid_coarse();
+      fo.keep_classes = personalize::EvalSet::open(so).meta().valid_coarse();
     }
-    if (pz::needs_oracle(fo.kind) && !oracle) oracle = nn::make_oracle(a.oracle, a.oracle_weights);
+    if (pz::needs_oracle(fo.kind) && !oracle) oracle = oracle::make_oracle(a.oracle, a.oracle_weights);
     if (fo.kind == pz::FeatureKind::oracle_single && imgsz % oracle->info().patch != 0)
       throw std::invalid_argument("--features oracle-single: --imgsz " + std::to_string(imgsz) +
                                   " must be a multiple of the oracle patch " + std::to_string(oracle->info().patch));
@@ -93,7 +93,7 @@ void run_fewshot(const FewshotArgs& a) {
     pz::FeatureCache cache(fx, imgsz, pz::query_nms_options(), {a.square_boxes, a.expand_rate});  // shared by every row
     for (int shots : shot_list) {
       so.support = shots;
-      const data::EvalSet set = data::EvalSet::open(so);
+      const personalize::EvalSet set = personalize::EvalSet::open(so);
       for (const std::string& lname : learner_list) {
         pz::EpisodicOptions eo;
         eo.episodes = a.episodes;

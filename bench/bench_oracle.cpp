@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
     const double tl = median_time([&] { layer_norm(h, w, b, 1e-6); }, g_runs);
     std::printf("  per 672 image, x12 blocks, wall: gelu %.3f s, layer_norm x2 %.3f s\n", 12 * tg, 24 * tl);
   }
-  nn::BuiltinOracle builtin;
+  oracle::BuiltinOracle builtin;
   const Tensor x01 = Tensor::rand({1, 3, 672, 672}, gen);
   const double tb = median_time([&] { builtin.compute(x01); }, std::max(g_runs, 5));
   std::printf("builtin oracle 672x672: %.1f ms/image wall, %.1f CPU-ms\n", tb * 1e3, g_last_cpu * 1e3);

@@ -4,7 +4,9 @@
 
 #include "data/files.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
+
+using data::data_error;
 
 CsvReader::CsvReader(const std::string& path) : path_(path) {
   // A 1 MiB read buffer (set before open, as libstdc++ requires): the train
@@ -79,4 +81,4 @@ int CsvReader::find_column(const std::vector<std::string>& header, const std::st
   return -1;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -10,7 +10,7 @@
 #include <string>
 #include <vector>
 
-namespace auxft::data {
+namespace auxft::datasets {
 
 class CsvReader {
  public:
@@ -41,4 +41,4 @@ class CsvReader {
   int64_t line_no_ = 0, record_line_ = 0, bytes_read_ = 0, file_size_ = 0;
 };
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -20,7 +20,15 @@
 #include "util/atomic_file.h"
 #include "datasets/remap.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
+
+using data::check_image_file;
+using data::data_error;
+using data::DataError;
+using data::format_label_line;
+using data::place_file;
+using data::Placed;
+using data::where;
 
 namespace {
 
@@ -486,4 +494,4 @@ std::string format_report(const OpenImagesReport& r) {
   return s;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -42,7 +42,7 @@
 
 #include "data/files.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
 
 struct OpenImagesOptions {
   std::string src;                // OpenImages root
@@ -51,7 +51,7 @@ struct OpenImagesOptions {
   bool splits_given = false;      // false: splits without an annotation CSV are skipped quietly
   std::string remap;              // remap table; empty = find_table(kRemapTableName)
   std::string classes;            // class-descriptions CSV; empty = search src
-  PlaceMode place = PlaceMode::kAuto;
+  data::PlaceMode place = data::PlaceMode::kAuto;
   bool lenient = false;           // bad rows: warn + count instead of an error
   bool replace = false;           // out holds an import of other inputs: delete its files, import afresh
   int max_warnings = 20;
@@ -96,4 +96,4 @@ std::string format_report(const OpenImagesReport& r);
 // The class-descriptions CSV as (LabelName, DisplayName) rows.
 std::vector<std::pair<std::string, std::string>> read_class_descriptions(const std::string& path);
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -8,7 +8,10 @@
 
 #include "util/atomic_file.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
+
+using data::data_error;
+using data::read_text_file;
 
 namespace {
 
@@ -311,4 +314,4 @@ void ImportOutput::remove_owned(const fs::path& rel) {
   ++removed_;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

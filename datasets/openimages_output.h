@@ -25,7 +25,9 @@
 
 #include "data/files.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
+
+namespace fs = std::filesystem;
 
 inline constexpr const char* kImportManifestName = ".auxft-openimages.json";
 
@@ -93,4 +95,4 @@ class ImportOutput {
   void remove_owned(const fs::path& rel);
 };
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -8,7 +8,10 @@
 #include "datasets/csv.h"
 #include "data/files.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
+
+using data::data_error;
+using data::DataError;
 
 ClassRemap ClassRemap::load(const std::string& path) {
   CsvReader csv(path);
@@ -80,4 +83,4 @@ std::string find_table(const std::string& name) {
   throw DataError(msg);
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -8,7 +8,7 @@
 #include <unordered_map>
 #include <vector>
 
-namespace auxft::data {
+namespace auxft::datasets {
 
 struct RemapEntry {
   std::string display_name;  // OpenImages DisplayName, e.g. "Coffee cup"
@@ -46,4 +46,4 @@ std::string find_table(const std::string& name);
 
 inline const char* kRemapTableName = "openimages_auxft31.csv";
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

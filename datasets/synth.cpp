@@ -19,7 +19,11 @@
 #include "datasets/synth_util.h"
 #include "util/threads.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
+
+using data::DataError;
+using data::read_text_file;
+namespace fs = std::filesystem;
 
 namespace synth {
 
@@ -280,4 +284,4 @@ std::vector<SynthSplitTruth> read_synth_ground_truth(const std::string& path) {
   return out;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

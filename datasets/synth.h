@@ -26,7 +26,7 @@
 #include <string>
 #include <vector>
 
-namespace auxft::data {
+namespace auxft::datasets {
 
 struct SynthOptions {
   std::string out;
@@ -62,4 +62,4 @@ SynthReport generate_synth(const SynthOptions& opt);
 // Reads openimages/ground_truth.json back (as the tests do).
 std::vector<SynthSplitTruth> read_synth_ground_truth(const std::string& path);
 
-}  // namespace auxft::data
+}  // namespace auxft::datasets

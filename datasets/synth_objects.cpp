@@ -7,7 +7,7 @@
 
 #include "core/random.h"
 
-namespace auxft::data::synth {
+namespace auxft::datasets::synth {
 
 const std::vector<SynthClass>& synth_classes() {
   // Display names are OpenImages ones that the AuXFT remap table contains;
@@ -257,4 +257,4 @@ ObjectImage render_object(const SynthClass& cls, const Appearance& a, bool flat)
   return o;
 }
 
-}  // namespace auxft::data::synth
+}  // namespace auxft::datasets::synth

@@ -20,7 +20,7 @@
 
 #include "data/seeding.h"
 
-namespace auxft::data::synth {
+namespace auxft::datasets::synth {
 
 using data::mix_seed;  // data/seeding.h
 
@@ -66,4 +66,4 @@ struct ObjectImage {
 // (used for depictions: a picture of the object on a poster).
 ObjectImage render_object(const SynthClass& cls, const Appearance& app, bool flat = false);
 
-}  // namespace auxft::data::synth
+}  // namespace auxft::datasets::synth

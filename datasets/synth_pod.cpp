@@ -10,7 +10,11 @@
 #include "datasets/synth_util.h"
 #include "util/atomic_file.h"
 
-namespace auxft::data::synth {
+namespace auxft::datasets::synth {
+
+using data::DataError;
+using data::format_label_line;
+namespace fs = std::filesystem;
 
 namespace {
 
@@ -171,4 +175,4 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
   if (util::write_file_if_changed(dir + "/data.yaml", y)) ++written;
 }
 
-}  // namespace auxft::data::synth
+}  // namespace auxft::datasets::synth

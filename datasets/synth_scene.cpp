@@ -7,7 +7,7 @@
 
 #include "datasets/synth_objects.h"
 
-namespace auxft::data::synth {
+namespace auxft::datasets::synth {
 
 namespace {
 
@@ -252,4 +252,4 @@ void apply_lighting(cv::Mat& bgr, Lighting light, Generator& g) {
   }
 }
 
-}  // namespace auxft::data::synth
+}  // namespace auxft::datasets::synth

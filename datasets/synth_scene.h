@@ -13,7 +13,7 @@
 
 #include "core/random.h"
 
-namespace auxft::data::synth {
+namespace auxft::datasets::synth {
 
 enum class Lighting { kNormal, kLight, kDark };
 
@@ -58,4 +58,4 @@ Scene compose_scene(const SceneSpec& spec, uint64_t seed, Generator& g);
 // (stronger in the dark), in place.
 void apply_lighting(cv::Mat& bgr, Lighting light, Generator& g);
 
-}  // namespace auxft::data::synth
+}  // namespace auxft::datasets::synth

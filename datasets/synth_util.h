@@ -14,7 +14,7 @@
 #include "datasets/remap.h"
 #include "datasets/synth.h"
 
-namespace auxft::data::synth {
+namespace auxft::datasets::synth {
 
 struct ScaleConfig {
   int train = 0, validation = 0, test = 0;  // OpenImages-layout images per split
@@ -44,4 +44,4 @@ int target_id_of(const ClassRemap& remap, int cls);
 void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRemap& remap,
                   const std::string& dir, int threads, std::atomic<int64_t>& written, SynthReport& report);
 
-}  // namespace auxft::data::synth
+}  // namespace auxft::datasets::synth

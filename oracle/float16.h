@@ -7,7 +7,7 @@
 #include <bit>
 #include <cstdint>
 
-namespace auxft::data {
+namespace auxft::oracle {
 
 inline uint16_t float_to_half(float f) {
   const uint32_t x = std::bit_cast<uint32_t>(f);
@@ -43,4 +43,4 @@ inline float half_to_float(uint16_t h) {
   return std::bit_cast<float>(sign | ((exp + 112) << 23) | (mant << 13));
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::oracle

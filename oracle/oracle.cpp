@@ -9,7 +9,11 @@
 #include "oracle/oracle_builtin.h"
 #include "util/sha256.h"
 
-namespace auxft::nn {
+namespace auxft::oracle {
+
+using nn::DinoV2;
+using nn::DinoV2Features;
+using nn::load_dinov2_weights;
 
 namespace {
 
@@ -78,4 +82,4 @@ void check_oracle_input(const OracleInfo& info, const Tensor& images) {
                                 shape_str(images.shape()));
 }
 
-}  // namespace auxft::nn
+}  // namespace auxft::oracle

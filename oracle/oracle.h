@@ -24,7 +24,7 @@
 
 #include "core/tensor.h"
 
-namespace auxft::nn {
+namespace auxft::oracle {
 
 struct OracleInfo {
   std::string name;           // as accepted by make_oracle
@@ -55,4 +55,4 @@ std::unique_ptr<Oracle> make_oracle(const std::string& name, const std::string& 
 // float32 (B,3,H,W) batch with H, W positive multiples of patch.
 void check_oracle_input(const OracleInfo& info, const Tensor& images);
 
-}  // namespace auxft::nn
+}  // namespace auxft::oracle

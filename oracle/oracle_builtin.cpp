@@ -12,7 +12,7 @@
 #include "core/random.h"
 #include "util/sha256.h"
 
-namespace auxft::nn {
+namespace auxft::oracle {
 
 namespace {
 
@@ -250,4 +250,4 @@ Tensor BuiltinOracle::compute(const Tensor& images) {
   return out;
 }
 
-}  // namespace auxft::nn
+}  // namespace auxft::oracle

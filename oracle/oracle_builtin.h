@@ -29,7 +29,7 @@
 
 #include "oracle/oracle.h"
 
-namespace auxft::nn {
+namespace auxft::oracle {
 
 class BuiltinOracle : public Oracle {
  public:
@@ -55,4 +55,4 @@ class BuiltinOracle : public Oracle {
   OracleInfo info_;
 };
 
-}  // namespace auxft::nn
+}  // namespace auxft::oracle

@@ -16,7 +16,7 @@
 #include "oracle/float16.h"
 #include "oracle/oracle_cache_format.h"
 
-namespace auxft::data {
+namespace auxft::oracle {
 
 using nlohmann::json;
 using namespace cache_format;
@@ -277,7 +277,7 @@ std::vector<std::string> OracleCache::stale() const {
   return out;
 }
 
-void OracleCache::check_compatible(const nn::OracleInfo& oracle, int imgsz) const {
+void OracleCache::check_compatible(const OracleInfo& oracle, int imgsz) const {
   const CacheConfig& c = impl_->cfg;
   std::string diff;
   if (c.oracle.name != oracle.name) diff += " oracle " + c.oracle.name + " (wanted " + oracle.name + ")";
@@ -287,4 +287,4 @@ void OracleCache::check_compatible(const nn::OracleInfo& oracle, int imgsz) cons
   if (!diff.empty()) throw CacheError("oracle cache " + impl_->dir + " was made with" + diff);
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::oracle

@@ -35,7 +35,9 @@
 #include "data/files.h"
 #include "oracle/oracle.h"
 
-namespace auxft::data {
+namespace auxft::oracle {
+
+namespace fs = std::filesystem;
 
 struct CacheError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -46,7 +48,7 @@ struct CacheError : std::runtime_error {
 // i.e. long side to imgsz (ceil, no upscaling beyond it), centred (114,114,114)
 // padding to a square imgsz canvas, RGB / 255.
 struct CacheConfig {
-  nn::OracleInfo oracle;
+  OracleInfo oracle;
   int imgsz = 672;
   // "linear": INTER_LINEAR, as the loader with augmentation (training) resizes;
   // "eval": INTER_AREA when shrinking, INTER_LINEAR when enlarging (no augmentation).
@@ -120,7 +122,7 @@ struct CacheWriteReport {
 // failure (see CacheImageLoader; nothing is recorded for it), and when every
 // image failed (the manifest is written first).
 CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& cfg,
-                                    const std::vector<CacheImage>& images, nn::Oracle& oracle,
+                                    const std::vector<CacheImage>& images, Oracle& oracle,
                                     const CacheWriteOptions& opt = {});
 
 // Read side.
@@ -151,7 +153,7 @@ class OracleCache {
   std::vector<std::string> stale() const;
   // Throws CacheError unless the cache was made by this oracle (name and
   // weights hash) at this image size.
-  void check_compatible(const nn::OracleInfo& oracle, int imgsz) const;
+  void check_compatible(const OracleInfo& oracle, int imgsz) const;
 
  private:
   struct Impl;
@@ -159,4 +161,4 @@ class OracleCache {
 };
 
 
-}  // namespace auxft::data
+}  // namespace auxft::oracle

@@ -15,7 +15,7 @@
 #include "util/sha256.h"
 #include "util/atomic_file.h"
 
-namespace auxft::data::cache_format {
+namespace auxft::oracle::cache_format {
 
 namespace {
 
@@ -270,4 +270,4 @@ void write_durable(const std::string& path, const std::string& bytes) {
   fsync_dir(parent.empty() ? "." : parent);
 }
 
-}  // namespace auxft::data::cache_format
+}  // namespace auxft::oracle::cache_format

@@ -27,7 +27,7 @@
 
 #include "oracle/oracle_cache.h"
 
-namespace auxft::data::cache_format {
+namespace auxft::oracle::cache_format {
 
 static_assert(std::endian::native == std::endian::little, "the cache format is little-endian");
 
@@ -85,4 +85,4 @@ bool is_plain_file_name(const std::string& name);
 void write_durable(const std::string& path, const std::string& bytes);
 void fsync_dir(const std::string& dir);
 
-}  // namespace auxft::data::cache_format
+}  // namespace auxft::oracle::cache_format

@@ -36,10 +36,20 @@
 #include "data/transforms.h"
 #include "data/yolo_dataset.h"
 
-namespace auxft::data {
+namespace auxft::oracle {
 
 using nlohmann::json;
 using namespace cache_format;
+
+using data::check_image_file;
+using data::DataYaml;
+using data::image_to_tensor;
+using data::Letterbox;
+using data::letterbox_square;
+using data::resize_long_side;
+using data::Sample;
+using data::ScanOptions;
+using data::YoloDataset;
 
 std::string CacheWriteReport::summary() const {
   std::ostringstream os;
@@ -338,7 +348,7 @@ std::string key_list(const std::vector<CacheImage>& images, const std::vector<in
 
 // Writes shard k into a temp file and renames it into place: the entries
 // `old` keeps are copied from the file on disk, the others computed.
-void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& images, nn::Oracle& oracle,
+void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& images, Oracle& oracle,
                    const CacheWriteOptions& opt, const CacheImageLoader& load, Progress* bar, CacheWriteReport& rep,
                    std::map<std::string, std::string>& errors, const ShardCheck& old) {
   const int64_t first = k * p.shard_size, n = p.shard_count(k, static_cast<int64_t>(images.size()));
@@ -519,10 +529,10 @@ void clean_dir(const Plan& p) {
 }  // namespace
 
 CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& cfg,
-                                    const std::vector<CacheImage>& images, nn::Oracle& oracle,
+                                    const std::vector<CacheImage>& images, Oracle& oracle,
                                     const CacheWriteOptions& opt) {
   const auto t0 = std::chrono::steady_clock::now();
-  const nn::OracleInfo& info = oracle.info();
+  const OracleInfo& info = oracle.info();
   if (info.name != cfg.oracle.name || info.weights_hash != cfg.oracle.weights_hash)
     throw CacheError("oracle cache: the configuration names oracle " + cfg.oracle.name + " but got " + info.name);
   CacheConfig checked = cfg;
@@ -624,4 +634,4 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
   return rep;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::oracle

@@ -5,11 +5,11 @@
 
 #include "oracle/oracle_cache.h"
 
-namespace auxft::train {
+namespace auxft::oracle {
 
 data::OracleFn make_oracle_targets(const std::string& cache_dir, const data::YoloDataset& ds, const std::string& split,
                                    int64_t imgsz) {
-  auto cache = std::make_shared<data::OracleCache>(data::OracleCache::open(cache_dir));
+  auto cache = std::make_shared<OracleCache>(OracleCache::open(cache_dir));
   if (cache->config().imgsz != imgsz)
     throw std::runtime_error("train: oracle cache " + cache_dir + " was computed at imgsz " +
                              std::to_string(cache->config().imgsz) + ", training runs at " + std::to_string(imgsz));
@@ -22,4 +22,4 @@ data::OracleFn make_oracle_targets(const std::string& cache_dir, const data::Yol
   return [cache](int64_t, const data::Sample& s) { return cache->get(s.image, false, true); };
 }
 
-}  // namespace auxft::train
+}  // namespace auxft::oracle

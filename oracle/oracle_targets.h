@@ -9,9 +9,9 @@
 #include "data/loader.h"
 #include "data/yolo_dataset.h"
 
-namespace auxft::train {
+namespace auxft::oracle {
 
 data::OracleFn make_oracle_targets(const std::string& cache_dir, const data::YoloDataset& ds, const std::string& split,
                                    int64_t imgsz);
 
-}  // namespace auxft::train
+}  // namespace auxft::oracle

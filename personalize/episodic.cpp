@@ -108,7 +108,7 @@ ApPair EpisodeMetrics::compute() const {
   return {100.0 * r.map50_95, 100.0 * r.map50};
 }
 
-EpisodicSummary run_episodes(const data::EvalSet& set, FeatureCache& cache, const EpisodicOptions& opt) {
+EpisodicSummary run_episodes(const EvalSet& set, FeatureCache& cache, const EpisodicOptions& opt) {
   const auto support = set.support_set();
   const auto query = set.query_set();
   const std::vector<int> idmap = set.meta().idmap_vector();
@@ -120,7 +120,7 @@ EpisodicSummary run_episodes(const data::EvalSet& set, FeatureCache& cache, cons
   auto learner = make_learner(opt.learner, opt.consider_coarse);
   EpisodicSummary sum;
   for (int64_t e = opt.first_episode; e < opt.first_episode + opt.episodes; ++e) {
-    const data::Episode ep = set.episode(e);
+    const Episode ep = set.episode(e);
     EpisodeResult r;
     learner->reset();
     // Support pass: GT boxes, fine labels per box (the reference indexes the

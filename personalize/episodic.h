@@ -115,6 +115,6 @@ class EpisodeMetrics {
   int64_t images_ = 0, hits_ = 0;
 };
 
-EpisodicSummary run_episodes(const data::EvalSet& set, FeatureCache& cache, const EpisodicOptions& opt);
+EpisodicSummary run_episodes(const EvalSet& set, FeatureCache& cache, const EpisodicOptions& opt);
 
 }  // namespace auxft::personalize

@@ -7,7 +7,15 @@
 #include "personalize/py_random.h"
 #include "datasets/remap.h"
 
-namespace auxft::data {
+namespace auxft::personalize {
+
+using data::data_error;
+using data::DataYaml;
+using data::read_text_file;
+using data::ScanOptions;
+using datasets::find_table;
+using data::YoloDataset;
+namespace fs = std::filesystem;
 
 EvalSetKind parse_eval_set_kind(const std::string& name) {
   if (name == "perseg") return EvalSetKind::kPerSeg;
@@ -144,4 +152,4 @@ std::shared_ptr<YoloDataset> EvalSet::with_coarse_labels(const YoloDataset& ds) 
   return copy;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::personalize

@@ -24,7 +24,7 @@
 
 #include "data/yolo_dataset.h"
 
-namespace auxft::data {
+namespace auxft::personalize {
 
 enum class EvalSetKind { kPerSeg, kCORe50, kICubWorld, kPOD };
 // "perseg", "core50", "icub" / "icubworld", "pod"; throws on anything else.
@@ -39,7 +39,7 @@ struct EvalSetOptions {
   std::string meta;       // meta yaml; empty = see above
   int support = 1;        // shots S (CORe50, iCub, POD; PerSeg uses the file's)
   int val_mode = 3;       // POD query folder
-  ScanOptions scan = {LabelOptions{}, false, true, "eval"};
+  data::ScanOptions scan = {data::LabelOptions{}, false, true, "eval"};
 };
 
 struct Episode {
@@ -55,9 +55,9 @@ class EvalSet {
   static EvalSet open(const EvalSetOptions& opt);
 
   EvalSetKind kind() const { return kind_; }
-  const DataYaml& meta() const { return meta_; }
-  std::shared_ptr<const YoloDataset> support_set() const { return support_; }
-  std::shared_ptr<const YoloDataset> query_set() const { return query_; }
+  const data::DataYaml& meta() const { return meta_; }
+  std::shared_ptr<const data::YoloDataset> support_set() const { return support_; }
+  std::shared_ptr<const data::YoloDataset> query_set() const { return query_; }
   // Episodes listed in the file (PerSeg, CORe50, iCub); 0 for POD, whose
   // episodes are drawn from the seed.
   int64_t episodes_in_file() const { return static_cast<int64_t>(file_episodes_.size()); }
@@ -65,16 +65,16 @@ class EvalSet {
 
   // A copy of ds with every fine label mapped to its coarse id (the
   // non-episodic "upper limit" and fine-tuning use coarse labels).
-  std::shared_ptr<YoloDataset> with_coarse_labels(const YoloDataset& ds) const;
+  std::shared_ptr<data::YoloDataset> with_coarse_labels(const data::YoloDataset& ds) const;
 
  private:
   EvalSetKind kind_ = EvalSetKind::kPerSeg;
   int support_shots_ = 1;
-  DataYaml meta_;
-  std::shared_ptr<const YoloDataset> support_, query_;
+  data::DataYaml meta_;
+  std::shared_ptr<const data::YoloDataset> support_, query_;
   std::vector<Episode> file_episodes_;
   // POD: class -> support-set indices of its images, in file order.
   std::vector<std::pair<std::string, std::vector<int64_t>>> class_images_;
 };
 
-}  // namespace auxft::data
+}  // namespace auxft::personalize

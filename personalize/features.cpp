@@ -31,7 +31,7 @@ std::string to_string(FeatureKind k) {
 
 bool needs_oracle(FeatureKind k) { return k == FeatureKind::oracle_single || k == FeatureKind::oracle_multi; }
 
-FeatureExtractor::FeatureExtractor(exporting::Detector& model, const FeatureOptions& opt, nn::Oracle* oracle)
+FeatureExtractor::FeatureExtractor(exporting::Detector& model, const FeatureOptions& opt, oracle::Oracle* oracle)
     : model_(model), opt_(opt), oracle_(oracle) {
   if (needs_oracle(opt.kind) && !oracle)
     throw std::invalid_argument("features " + to_string(opt.kind) + ": needs an oracle (--oracle)");

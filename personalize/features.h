@@ -48,7 +48,7 @@ class FeatureExtractor {
  public:
   // oracle: required for the oracle kinds (not owned); the model must have a
   // Translator for auxft. Throws std::invalid_argument otherwise.
-  FeatureExtractor(exporting::Detector& model, const FeatureOptions& opt, nn::Oracle* oracle = nullptr);
+  FeatureExtractor(exporting::Detector& model, const FeatureOptions& opt, oracle::Oracle* oracle = nullptr);
 
   // Runs the pipeline's forward, NMS (after keep_classes) and scale back on
   // the input (x [1, 3, S, S] float32 RGB in [0, 1]), with the Translator /
@@ -65,7 +65,7 @@ class FeatureExtractor {
  private:
   exporting::Detector& model_;
   FeatureOptions opt_;
-  nn::Oracle* oracle_;
+  oracle::Oracle* oracle_;
   Tensor x_;                   // last input
   std::vector<Tensor> maps_;   // contiguous (1, C, h, w) maps the kind pools
   Tensor crop_;                // reused oracle-multi crop buffer

@@ -35,7 +35,7 @@ int best_matching_detection(const std::vector<nn::Detection>& dets, const PixelB
 }
 
 Personalizer::Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store,
-                           int imgsz, nn::Oracle* oracle)
+                           int imgsz, oracle::Oracle* oracle)
     : model_(model), fx_(model, features, oracle), store_(store),
       imgsz_(imgsz > 0 ? imgsz : static_cast<int>(model.imgsz())) {
   const std::string hash = util::sha256_file(model.path());

@@ -35,7 +35,7 @@ class Personalizer {
   // imgsz 0 = the model's. The store must have been made with the same model
   // file (checked by hash) and the same features, else std::runtime_error.
   Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store, int imgsz = 0,
-               nn::Oracle* oracle = nullptr);
+               oracle::Oracle* oracle = nullptr);
 
   // How to prepare an image for enroll / detect: {auxft_eval, imgsz()}.
   exporting::InputOptions input_options() const;

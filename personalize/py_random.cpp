@@ -4,7 +4,7 @@
 #include <stdexcept>
 #include <unordered_set>
 
-namespace auxft::data {
+namespace auxft::personalize {
 
 namespace {
 constexpr int kN = 624, kM = 397;
@@ -120,4 +120,4 @@ std::vector<size_t> PyRandom::sample(size_t n, size_t k) {
   return result;
 }
 
-}  // namespace auxft::data
+}  // namespace auxft::personalize

@@ -9,7 +9,7 @@
 #include <cstdint>
 #include <vector>
 
-namespace auxft::data {
+namespace auxft::personalize {
 
 class PyRandom {
  public:
@@ -30,4 +30,4 @@ class PyRandom {
   int mti_ = 625;
 };
 
-}  // namespace auxft::data
+}  // namespace auxft::personalize

@@ -61,7 +61,7 @@ std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const st
   lo.workers = util::checked_thread_count(opt.workers, "train: workers");  // not a silent narrowing
   lo.augment.enabled = training && opt.augment;
   data::OracleFn oracle;
-  if (opt.distill) oracle = make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);
+  if (opt.distill) oracle = oracle::make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);
   auto src = std::make_unique<LoaderSource>(ds, lo, oracle);
   if (training) src->cap_ = opt.max_batches;
   return src;

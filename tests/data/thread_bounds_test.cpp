@@ -55,13 +55,13 @@ TEST(ThreadBounds, DataLoaderRejectsTooManyWorkersWithoutStartingThem) {
 }
 
 TEST(ThreadBounds, SynthRejectsTooManyThreads) {
-  SynthOptions so;
+  datasets::SynthOptions so;
   so.out = fresh_dir().string();
   so.quiet = true;
   so.train_images = 1, so.val_images = 0, so.test_images = 0;
   so.write_pod = false;
   so.threads = 100000;
-  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([&] { generate_synth(so); }),
+  EXPECT_EQ(auxft::testing::error_message<std::invalid_argument>([&] { datasets::generate_synth(so); }),
             "synth: threads 100000 is out of range: must be between 0 and 256");
 }
 
@@ -77,7 +77,7 @@ TEST(ThreadBounds, SynthParallelItemsStartsNoMoreThreadsThanItems) {
   std::mutex mu;
   int64_t most = 0;
   std::atomic<int> runs{0};
-  synth::parallel_items(3, 100000, [&](int64_t) {
+  datasets::synth::parallel_items(3, 100000, [&](int64_t) {
     ++runs;
     std::lock_guard<std::mutex> lock(mu);
     most = std::max(most, live_threads());

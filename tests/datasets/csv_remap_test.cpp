@@ -7,11 +7,14 @@
 #include "datasets/remap.h"
 #include "tests/support/data_test_util.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
 namespace {
 
-using testing::fresh_dir;
-using testing::write_text;
+using data::DataError;
+namespace fs = std::filesystem;
+
+using data::testing::fresh_dir;
+using data::testing::write_text;
 
 TEST(Csv, QuotesEmbeddedCommasNewlinesCrlfAndBom) {
   const auto dir = fresh_dir();
@@ -74,7 +77,7 @@ TEST(Remap, ProjectTableHas56NamesOnto31Classes) {
 TEST(Remap, TheCommittedCopyEqualsTheSharedTable) {
   const std::string shared = std::string(AUXFT_SOURCE_DIR) + "/../shared/data/openimages_auxft31.csv";
   if (!fs::exists(shared)) GTEST_SKIP() << "no shared/ next to the checkout";
-  EXPECT_EQ(testing::read_text(shared), testing::read_text(find_table(kRemapTableName)));
+  EXPECT_EQ(data::testing::read_text(shared), data::testing::read_text(find_table(kRemapTableName)));
 }
 
 TEST(Remap, MalformedTablesAreRejectedWithTheLine) {
@@ -136,4 +139,4 @@ TEST(Progress, FormatsDurationsAmountsAndTheBar) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::datasets

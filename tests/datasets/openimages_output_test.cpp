@@ -13,8 +13,15 @@
 #include "data/yolo_dataset.h"
 #include "openimages_test_util.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
 namespace {
+
+using data::DataError;
+using data::DataYaml;
+using data::format_label_line;
+using data::LabelOptions;
+using data::YoloDataset;
+namespace fs = std::filesystem;
 
 using namespace testing;
 
@@ -175,4 +182,4 @@ TEST(OpenImagesDuplicates, ManyBoxesOnOneImageAreLinearAndExact) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -13,8 +13,11 @@
 #include "datasets/openimages_output.h"
 #include "openimages_test_util.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
 namespace {
+
+using data::DataError;
+namespace fs = std::filesystem;
 
 using namespace testing;
 
@@ -188,4 +191,4 @@ TEST(OpenImagesReplace, RunKilledAtAnyWriteResumesToAFreshImport) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -7,8 +7,15 @@
 #include "data/yolo_dataset.h"
 #include "openimages_test_util.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
 namespace {
+
+using data::DataError;
+using data::DataYaml;
+using data::LabelOptions;
+using data::PlaceMode;
+using data::YoloDataset;
+namespace fs = std::filesystem;
 
 using testing::fresh_dir;
 using testing::read_text;
@@ -189,4 +196,4 @@ TEST(OpenImages, HeaderlessBoxableDescriptionsAndFiftyOneLayout) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -7,7 +7,9 @@
 #include "datasets/openimages.h"
 #include "tests/support/data_test_util.h"
 
-namespace auxft::data::testing {
+namespace auxft::datasets::testing {
+
+using namespace auxft::data::testing;  // fresh_dir, write_text, fs, ... (tests/support/data_test_util.h)
 
 inline const char* kOiHeader =
     "ImageID,Source,LabelName,Confidence,XMin,XMax,YMin,YMax,IsOccluded,IsTruncated,IsGroupOf,IsDepiction,IsInside\n";
@@ -80,4 +82,4 @@ inline std::map<std::string, std::string> snapshot_neutral(const fs::path& dir) 
   return s;
 }
 
-}  // namespace auxft::data::testing
+}  // namespace auxft::datasets::testing

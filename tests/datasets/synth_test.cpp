@@ -13,11 +13,21 @@
 #include "data/yolo_dataset.h"
 #include "tests/support/data_test_util.h"
 
-namespace auxft::data {
+namespace auxft::datasets {
 namespace {
 
-using testing::fresh_dir;
-using testing::read_text;
+using data::DataYaml;
+using data::LabelOptions;
+using data::ScanOptions;
+using data::YoloDataset;
+using personalize::Episode;
+using personalize::EvalSet;
+using personalize::EvalSetKind;
+using personalize::EvalSetOptions;
+namespace fs = std::filesystem;
+
+using data::testing::fresh_dir;
+using data::testing::read_text;
 
 const ScanOptions kQuietScan{LabelOptions{}, true, true, "scan"};
 
@@ -128,4 +138,4 @@ TEST(Synth, SameSeedSameBytesWhateverTheThreadCount) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::datasets

@@ -140,7 +140,7 @@ TEST(DinoV2Parity, HuggingFaceNamesGiveTheSameModel) {
 
 TEST(DinoV2Parity, Forward672ViaOracle) {
   // The training-target oracle: ImageNet normalisation of x/255, x_prenorm.
-  auto oracle = make_oracle("dinov2-vits14", ref_dir() + "/dinov2_hub.safetensors");
+  auto oracle = oracle::make_oracle("dinov2-vits14", ref_dir() + "/dinov2_hub.safetensors");
   EXPECT_EQ(oracle->info().channels, 384);
   EXPECT_EQ(oracle->info().normalisation, "imagenet");
   EXPECT_EQ(oracle->info().weights_hash, "sha256:" + sha256_file(ref_dir() + "/dinov2_hub.safetensors"));

@@ -14,7 +14,7 @@
 #include "oracle/oracle.h"
 #include "oracle/oracle_builtin.h"
 
-namespace auxft::nn {
+namespace auxft::oracle {
 namespace {
 
 constexpr int64_t kS = 224;  // 16 x 16 cells
@@ -146,4 +146,4 @@ TEST(ShapeErrors, builtin_oracle_input) {
 }
 
 }  // namespace
-}  // namespace auxft::nn
+}  // namespace auxft::oracle

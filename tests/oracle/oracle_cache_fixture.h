@@ -14,7 +14,9 @@
 #include "tests/support/data_test_util.h"
 #include "oracle/oracle_builtin.h"
 
-namespace auxft::data::testing {
+namespace auxft::oracle::testing {
+
+using namespace auxft::data::testing;  // fresh_dir, write_text, fs, ... (tests/support/data_test_util.h)
 
 constexpr int kImgsz = 56;
 
@@ -40,7 +42,7 @@ inline fs::path make_dataset(const fs::path& root) {
   return root / "data.yaml";
 }
 
-inline CacheConfig make_config(const nn::Oracle& o) {
+inline CacheConfig make_config(const Oracle& o) {
   CacheConfig c;
   c.oracle = o.info();
   c.imgsz = kImgsz;
@@ -73,7 +75,7 @@ struct Fixture {
   fs::path root, yaml;
   std::vector<CacheImage> images;
   std::string data_root;
-  nn::BuiltinOracle oracle;
+  BuiltinOracle oracle;
   CacheConfig cfg;
   CacheWriteOptions opt;
   explicit Fixture(const fs::path& dir, std::vector<std::string> splits = {"train", "val"}) {
@@ -88,4 +90,4 @@ struct Fixture {
   }
 };
 
-}  // namespace auxft::data::testing
+}  // namespace auxft::oracle::testing

@@ -18,10 +18,17 @@
 #include "data/yolo_dataset.h"
 #include "oracle_cache_fixture.h"
 
-namespace auxft::data {
+namespace auxft::oracle {
 namespace {
 
 using namespace testing;
+using data::Batch;
+using data::DataLoader;
+using data::DataYaml;
+using data::LoaderOptions;
+using data::Sample;
+using data::ScanOptions;
+using data::YoloDataset;
 
 constexpr uint64_t kDataOffset = 4096;              // 64 + 24 * 3 rounded up to 4096
 constexpr uint64_t kEntryBytes = 2 * 384 * 4 * 4;  // one float16 [384, 4, 4] entry
@@ -173,9 +180,9 @@ TEST(OracleCacheSafety, ResourceErrorsWhileLoadingAreNotRecordedAsBadImages) {
 }
 
 // An oracle that runs out of memory on every call.
-struct HungryOracle : nn::Oracle {
-  nn::BuiltinOracle inner;
-  const nn::OracleInfo& info() const override { return inner.info(); }
+struct HungryOracle : Oracle {
+  BuiltinOracle inner;
+  const OracleInfo& info() const override { return inner.info(); }
   Tensor compute(const Tensor&) override { throw std::bad_alloc(); }
 };
 
@@ -341,4 +348,4 @@ TEST(OracleCacheSafety, MalformedManifestFieldsAreNamed) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::oracle

@@ -18,10 +18,11 @@
 #include "oracle_cache_fixture.h"
 #include "oracle/oracle_builtin.h"
 
-namespace auxft::data {
+namespace auxft::oracle {
 namespace {
 
 using namespace testing;
+using data::hflip_target;
 
 TEST(OracleCache, PlanIsSortedUniqueWithStamps) {
   Fixture f(fresh_dir());
@@ -241,7 +242,7 @@ TEST(OracleCache, DISABLED_ChildWriterKilledMidRun) {
   ASSERT_TRUE(out && ds);
   std::string root;
   const auto images = plan_cache_images((fs::path(ds) / "data.yaml").string(), {"train", "val"}, &root);
-  nn::BuiltinOracle oracle;
+  BuiltinOracle oracle;
   CacheWriteOptions opt = quiet_options();
   opt.data_yaml = (fs::path(ds) / "data.yaml").string();
   opt.data_root = root;
@@ -318,4 +319,4 @@ TEST(Float16, KnownValuesAndRoundTrip) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::oracle

@@ -36,12 +36,12 @@ const Fixture& fixture() {
     Fixture r;
     const fs::path dir = fs::path(::testing::TempDir()) / ("pers_episodic_" + std::to_string(::getpid()));
     auxft::testing::remove_at_exit(dir);
-    data::SynthOptions so;
+    datasets::SynthOptions so;
     so.out = (dir / "synth").string();
     so.quiet = true;
     so.threads = 1;
     so.train_images = so.val_images = so.test_images = 0;
-    r.pod = data::generate_synth(so).pod_dir;
+    r.pod = datasets::generate_synth(so).pod_dir;
 
     nn::YoloV8Options yo;
     yo.nc = 31;
@@ -66,13 +66,13 @@ const Fixture& fixture() {
 }
 
 // The fixture's POD-layout set with `support` images per instance.
-data::EvalSet open_pod(int support) {
-  data::EvalSetOptions so;
-  so.kind = data::EvalSetKind::kPOD;
+EvalSet open_pod(int support) {
+  EvalSetOptions so;
+  so.kind = EvalSetKind::kPOD;
   so.root = fixture().pod;
   so.support = support;
   so.scan.quiet = true;
-  return data::EvalSet::open(so);
+  return EvalSet::open(so);
 }
 
 TEST(Episodic, LoadsTheTrainerCheckpoint) {
@@ -88,7 +88,7 @@ TEST(Episodic, LoadsTheTrainerCheckpoint) {
 
 TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
   const auto m = load_detector(fixture().model);
-  const data::EvalSet set = open_pod(5);
+  const EvalSet set = open_pod(5);
   FeatureExtractor fx(*m, {});
   EXPECT_EQ(fx.dim(), 384);
   FeatureCache cache(fx, 64, query_nms_options());
@@ -112,7 +112,7 @@ TEST(Episodic, FiveShotPodEpisodesAreIdentical) {
 
 TEST(Episodic, OneShotUsesOneImagePerInstanceAndOtherFeatureKinds) {
   const auto m = load_detector(fixture().model);
-  const data::EvalSet set = open_pod(1);
+  const EvalSet set = open_pod(1);
   for (const auto& [kind, dim] : {std::pair{FeatureKind::last, 256}, std::pair{FeatureKind::concat, 448}}) {
     FeatureOptions fo;
     fo.kind = kind;

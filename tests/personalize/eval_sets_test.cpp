@@ -9,13 +9,20 @@
 #include "datasets/remap.h"
 #include "tests/support/data_test_util.h"
 
-namespace auxft::data {
+namespace auxft::personalize {
 namespace {
 
-using testing::fresh_dir;
-using testing::numbered;
-using testing::write_image;
-using testing::write_text;
+using data::DataError;
+using data::DataYaml;
+using data::LabelOptions;
+using data::ScanOptions;
+using datasets::find_table;
+namespace fs = std::filesystem;
+
+using data::testing::fresh_dir;
+using data::testing::numbered;
+using data::testing::write_image;
+using data::testing::write_text;
 
 const ScanOptions kQuiet{LabelOptions{}, false, true, "t"};
 
@@ -199,4 +206,4 @@ TEST(EvalSets, ShippedMetaTablesMatchThePaperSets) {
 }
 
 }  // namespace
-}  // namespace auxft::data
+}  // namespace auxft::personalize

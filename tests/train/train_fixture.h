@@ -65,18 +65,18 @@ inline std::string make_shapes_dataset(const std::filesystem::path& dir, int n, 
 }
 
 inline std::string cache_builtin_oracle(const std::string& yaml, const std::filesystem::path& cache_dir, int imgsz) {
-  auto oracle = nn::make_oracle("builtin");
-  data::CacheConfig cfg;
+  auto oracle = oracle::make_oracle("builtin");
+  oracle::CacheConfig cfg;
   cfg.oracle = oracle->info();
   cfg.imgsz = imgsz;
-  data::CacheWriteOptions wo;
+  oracle::CacheWriteOptions wo;
   wo.progress = false;
   wo.data_yaml = yaml;
   wo.splits = {"train", "val"};
   std::string root;
-  auto images = data::plan_cache_images(yaml, {"train", "val"}, &root);
+  auto images = oracle::plan_cache_images(yaml, {"train", "val"}, &root);
   wo.data_root = root;
-  data::write_oracle_cache(cache_dir.string(), cfg, images, *oracle, wo);
+  oracle::write_oracle_cache(cache_dir.string(), cfg, images, *oracle, wo);
   return cache_dir.string();
 }
 
