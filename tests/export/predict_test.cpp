@@ -17,10 +17,21 @@
 #include "export/detector_eager.h"
 #include "export/predict.h"
 #include "util/run_dir.h"
+#include "tests/support/temp_dirs.h"
 
 namespace auxft::data {
 namespace {
 namespace fs = std::filesystem;
+
+// A fresh folder of this process (tests of one binary may run in parallel
+// under ctest), removed when the process exits.
+fs::path scratch_dir(const std::string& name) {
+  const fs::path dir = fs::path(::testing::TempDir()) / (name + "_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  auxft::testing::remove_at_exit(dir);
+  return dir;
+}
 using exporting::list_sources;
 using exporting::PredictOptions;
 using exporting::PredictSummary;
@@ -89,8 +100,7 @@ TEST(ImageTensor, bgr_to_rgb_over_255) {
 }
 
 TEST(ReadImage, clear_errors_for_missing_empty_and_corrupt_files) {
-  const fs::path dir = fs::path(::testing::TempDir()) / "read_image_errors";
-  fs::create_directories(dir);
+  const fs::path dir = scratch_dir("read_image_errors");
   std::ofstream(dir / "empty.jpg").close();
   std::ofstream(dir / "junk.jpg") << "this is not a jpeg at all";
   for (const char* name : {"missing.jpg", "empty.jpg", "junk.jpg"}) {
@@ -105,9 +115,7 @@ TEST(ReadImage, clear_errors_for_missing_empty_and_corrupt_files) {
 }
 
 TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
-  const fs::path src = fs::path(::testing::TempDir()) / "predict_src";
-  fs::remove_all(src);
-  fs::create_directories(src);
+  const fs::path src = scratch_dir("predict_src");
   cv::Mat a(240, 320, CV_8UC3, cv::Scalar(40, 90, 160)), b(200, 150, CV_8UC3, cv::Scalar(200, 200, 200));
   cv::circle(a, {160, 120}, 60, cv::Scalar(0, 0, 255), cv::FILLED);
   cv::rectangle(b, {20, 30}, {120, 170}, cv::Scalar(255, 0, 0), cv::FILLED);
@@ -124,8 +132,7 @@ TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
   opt.imgsz = 320;
   opt.nms.conf = 1e-7f;  // an untrained head scores ~1e-5: keep some boxes
   opt.nms.max_det = 20;
-  const fs::path base = fs::path(::testing::TempDir()) / "predict_runs" / "exp";
-  fs::remove_all(base.parent_path());
+  const fs::path base = scratch_dir("predict_runs") / "exp";
   opt.out = util::increment_run_dir(base, false);
   EXPECT_EQ(opt.out, base);
   opt.save_raw = (opt.out / "raw.npy").string();
@@ -170,8 +177,7 @@ TEST(Predict, folder_with_a_corrupt_image_writes_all_outputs_for_the_rest) {
 }
 
 TEST(Predict, names_from_yaml_list_map_or_data_yaml) {
-  const fs::path dir = fs::path(::testing::TempDir()) / "names_yaml";
-  fs::create_directories(dir);
+  const fs::path dir = scratch_dir("names_yaml");
   std::ofstream(dir / "list.yaml") << "- cat\n- dog\n";
   std::ofstream(dir / "map.yaml") << "0: person\n2: car\n";
   std::ofstream(dir / "data.yaml") << "path: ../x\ntrain: images/train\nnames:\n  0: mug\n  1: pen\n";

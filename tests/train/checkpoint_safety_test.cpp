@@ -243,6 +243,7 @@ TEST(TrainerResume, changed_options_are_refused_naming_the_option) {
 TEST(TrainerResume, resume_options_come_from_args_yaml) {
   const fs::path dir = fs::path(::testing::TempDir()) / ("resume_options_" + std::to_string(::getpid()));
   fs::create_directories(dir);
+  auxft::testing::remove_at_exit(dir);
   TrainOptions run = quick_run("unused", "unused_cache", dir);
   run.lr = 1.0 / 3.0;  // needs every digit in args.yaml to resume bit for bit
   run.model_scale = "s";
