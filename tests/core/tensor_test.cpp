@@ -8,6 +8,7 @@
 #include "core/npy.h"
 #include "core/ops/ops.h"
 #include "core/random.h"
+#include "tests/support/temp_dirs.h"
 
 namespace auxft {
 namespace {
@@ -43,7 +44,7 @@ TEST(Tensor, randn_is_reproducible_and_normal) {
 }
 
 TEST(Tensor, npy_round_trip_and_errors) {
-  const std::string path = ::testing::TempDir() + "/t.npy";
+  const std::string path = (auxft::testing::process_temp_dir("auxft_tensor") / "t.npy").string();
   Generator g(1);
   for (DType dt : {DType::f32, DType::f64}) {
     Tensor a = Tensor::randn({2, 3, 5}, g, dt);

@@ -22,6 +22,7 @@
 #include "nn/yolo/yolov8.h"
 #include "train/checkpoint.h"
 
+#include "tests/support/temp_dirs.h"
 #include "tests/support/tensor_compare.h"
 
 namespace auxft::exporting {
@@ -139,7 +140,7 @@ TEST(Export, FrozenMatchesTrainingGraphScaleS) {
 
 TEST(Export, NonlinearTranslatorAndExportedFileRoundTrip) {
   Trained t = make_model(nn::TranslatorVariant::k3x3_nonlinear);
-  const std::string dir = ::testing::TempDir();
+  const std::string dir = auxft::testing::process_temp_dir("auxft_export_parity").string();
   const std::string ckpt = dir + "/export_ckpt.safetensors", out = dir + "/export_model.auxft.safetensors";
   nn::NamedTensors with_colmap = t.state;
   with_colmap.emplace_back("colmap.fmap.weight", Tensor::zeros({3, 384, 1, 1}));
@@ -193,7 +194,8 @@ void expect_onnx_parity(nn::TranslatorVariant v, int64_t size, const char* what)
     if (kv.first.find("num_batches_tracked") == std::string::npos && kv.first.find(".dfl.") == std::string::npos)
       keep.push_back(kv);
   FrozenModel fm(build_frozen_graph(fold_batchnorm(keep), 7, nn::ResampleRule::reference));
-  const std::string path = ::testing::TempDir() + "/export_test_" + std::to_string(size) + ".onnx";
+  const std::string path =
+      (auxft::testing::process_temp_dir("auxft_export_parity") / ("export_test_" + std::to_string(size) + ".onnx")).string();
   write_onnx(path, fm.graph(), size, size, {{"imgsz", std::to_string(size)}});
   cv::dnn::Net net = cv::dnn::readNetFromONNX(path);
   ASSERT_FALSE(net.empty());

@@ -15,11 +15,14 @@
 #include "core/random.h"
 #include "nn/safetensors.h"
 #include "nn/yolo/yolov8.h"
+#include "tests/support/temp_dirs.h"
 
 namespace auxft::nn {
 namespace {
 
-std::string tmp_path(const std::string& name) { return ::testing::TempDir() + "/st_" + name + ".safetensors"; }
+std::string tmp_path(const std::string& name) {
+  return (auxft::testing::process_temp_dir("auxft_safetensors") / ("st_" + name + ".safetensors")).string();
+}
 
 std::string read_bytes(const std::string& path) {
   std::ifstream in(path, std::ios::binary);

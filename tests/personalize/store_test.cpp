@@ -14,11 +14,13 @@
 #include <sstream>
 #include <thread>
 
+#include "tests/support/temp_dirs.h"
+
 namespace auxft::personalize {
 namespace {
 
 std::string temp_path(const std::string& name) {
-  return (std::filesystem::path(::testing::TempDir()) / ("pers_store_" + name)).string();
+  return (auxft::testing::process_temp_dir("auxft_store") / ("pers_store_" + name)).string();
 }
 
 TEST(Store, EnrollSaveLoadRoundTrip) {

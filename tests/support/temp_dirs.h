@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <string>
 #include <system_error>
 #include <utility>
 #include <vector>
@@ -27,6 +28,20 @@ inline void remove_at_exit(const std::filesystem::path& dir) {
   };
   static Registry registry;
   registry.dirs.push_back(dir);
+}
+
+// <temp>/<name>_<pid>: one folder per test process for the files a test
+// writes, created on first use and removed when the process exits (fixed
+// names in /tmp collide between parallel ctest processes and stay behind).
+inline std::filesystem::path process_temp_dir(const std::string& name) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  std::error_code ec;
+  if (!std::filesystem::exists(dir, ec)) {
+    std::filesystem::create_directories(dir);
+    remove_at_exit(dir);
+  }
+  return dir;
 }
 
 }  // namespace auxft::testing
