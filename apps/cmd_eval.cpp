@@ -5,6 +5,7 @@
 //                      [--learner conditional,protonet-cos,protonet-l2,simpleshot] [--coarse]
 //                      [--pool mean|max|median|std] [--oracle builtin|dinov2-vits14-eval --oracle-weights W]
 //                      [--imgsz N] [--val-mode 3] [--csv FILE] [--mask-extra] [--square-boxes [--expand-rate r]]
+//                      [--query-gt-boxes]
 //
 // Every comma list is expanded into one table row per combination. `synth`
 // is the POD-layout set of `auxft data synth` (<root>/pod or <root> itself).
@@ -37,6 +38,7 @@ struct FewshotArgs {
   std::string shots = "1", oracle = "builtin", oracle_weights, csv;
   int episodes = 100, first_episode = 0, imgsz = 0, val_mode = 3, threads = 0;
   bool coarse = false, exclusive_end = false, quiet = false, mask_extra = false, square_boxes = false;
+  bool query_gt_boxes = false;
   double expand_rate = 1.0;
 };
 
@@ -100,6 +102,7 @@ void run_fewshot(const FewshotArgs& a) {
         eo.first_episode = a.first_episode;
         eo.learner = lname;
         eo.consider_coarse = a.coarse;
+        eo.query_gt_boxes = a.query_gt_boxes;
         eo.log = a.quiet ? nullptr : stderr;
         if (!a.quiet)
           std::fprintf(stderr, "fewshot: %s, %s, %d-shot, %d episodes\n", fname.c_str(), lname.c_str(), shots,
@@ -157,6 +160,8 @@ void setup_eval(CLI::App& root) {
   cmd->add_flag("--mask-extra", a->mask_extra, "zero the scores of coarse classes outside the set's valid_coarse before NMS");
   cmd->add_flag("--square-boxes", a->square_boxes, "square the GT boxes (support and scored query), side r (w + h)/2");
   cmd->add_option("--expand-rate", a->expand_rate, "r for --square-boxes")->capture_default_str();
+  cmd->add_flag("--query-gt-boxes", a->query_gt_boxes,
+                "also report fine top-1 accuracy on the GT query boxes (gt-top1 column; independent of detection)");
   cmd->add_flag("--exclusive-end", a->exclusive_end, "the paper's [x0, x1) DDFP instead of the reference's inclusive end");
   cmd->add_option("--oracle", a->oracle, "oracle for oracle-single/-multi: builtin | dinov2-vits14-eval")
       ->capture_default_str();

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "data/image.h"
+#include "personalize/gt_box_accuracy.h"
 #include "personalize/image_input.h"
 
 namespace auxft::personalize {
@@ -137,9 +138,16 @@ EpisodicSummary run_episodes(const EvalSet& set, FeatureCache& cache, const Epis
     r.prototypes = static_cast<int64_t>(learner->prototypes().size());
     // Query pass.
     EpisodeMetrics metrics;
+    GtBoxTally gt_tally;
     ms = 0;
     for (int64_t i : ep.query) {
-      const ImageFeatures& f = cache.get((*query)[static_cast<size_t>(i)], false);
+      // --query-gt-boxes: the GT vectors too (the detections and their vectors are the same).
+      const ImageFeatures& f = cache.get((*query)[static_cast<size_t>(i)], opt.query_gt_boxes);
+      if (opt.query_gt_boxes) {
+        std::vector<int> coarse;
+        for (int fine : f.gt_fine) coarse.push_back(coarse_of(fine));
+        tally_gt_boxes(*learner, f.gt_vectors, coarse, f.gt_fine, gt_tally);
+      }
       const auto t0 = Clock::now();
       std::vector<train::Prediction> preds;
       for (size_t k = 0; k < f.dets.size(); ++k) {
@@ -162,6 +170,8 @@ EpisodicSummary run_episodes(const EvalSet& set, FeatureCache& cache, const Epis
     r.map50_95 = ap.map50_95;
     r.map50 = ap.map50;
     r.accuracy = metrics.accuracy();
+    r.gt_top1 = gt_tally.percent();
+    r.gt_boxes = gt_tally.boxes;
     sum.episodes.push_back(r);
     if (opt.log && ((e - opt.first_episode + 1) % 10 == 0 || e + 1 == opt.first_episode + opt.episodes))
       std::fprintf(opt.log, "  episode %lld/%lld: mAP50-95 %.1f, acc %.1f, %lld/%lld detections labelled (%lld images computed)\n",
@@ -169,8 +179,9 @@ EpisodicSummary run_episodes(const EvalSet& set, FeatureCache& cache, const Epis
                    r.accuracy, static_cast<long long>(r.kept), static_cast<long long>(r.detections),
                    static_cast<long long>(cache.computed()));
   }
-  std::vector<double> a, b, c, d, g;
+  std::vector<double> a, b, c, d, g, t;
   for (const auto& r : sum.episodes) {
+    t.push_back(r.gt_top1);
     a.push_back(r.map50_95);
     b.push_back(r.map50);
     c.push_back(r.accuracy);
@@ -182,6 +193,8 @@ EpisodicSummary run_episodes(const EvalSet& set, FeatureCache& cache, const Epis
   sum.accuracy = mean_std(c);
   sum.ms_enroll = mean_std(d);
   sum.ms_query = mean_std(g);
+  sum.query_gt_boxes = opt.query_gt_boxes;
+  if (opt.query_gt_boxes) sum.gt_top1 = mean_std(t);
   return sum;
 }
 

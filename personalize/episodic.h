@@ -73,6 +73,8 @@ struct EpisodeResult {
   double ms_enroll = 0, ms_query = 0;  // per support / query image
   int64_t support_images = 0, query_images = 0, prototypes = 0;
   int64_t detections = 0, kept = 0;  // query detections, and those given a fine label
+  double gt_top1 = 0;                 // --query-gt-boxes: fine top-1 % on the GT query boxes
+  int64_t gt_boxes = 0;               // the GT query boxes scored
 };
 
 struct MeanStd {
@@ -83,6 +85,8 @@ MeanStd mean_std(const std::vector<double>& v);  // population std (np.std)
 struct EpisodicSummary {
   std::vector<EpisodeResult> episodes;
   MeanStd map50_95, map50, accuracy, ms_enroll, ms_query;
+  bool query_gt_boxes = false;  // gt_top1 was computed
+  MeanStd gt_top1;
 };
 
 struct EpisodicOptions {
@@ -90,6 +94,7 @@ struct EpisodicOptions {
   int64_t first_episode = 0;
   std::string learner = "conditional";
   bool consider_coarse = false;   // --coarse: keep the fallback centroid per coarse set
+  bool query_gt_boxes = false;    // also classify every GT query box (gt_box_accuracy.h)
   std::FILE* log = nullptr;       // progress lines (one per 10 episodes), or none
 };
 

@@ -17,6 +17,13 @@ std::string fmt(const char* f, double a, double b = 0) {
 
 std::string pad(const std::string& s, size_t w) { return s.size() >= w ? s : s + std::string(w - s.size(), ' '); }
 
+// --query-gt-boxes: the gt-top1 column is there when any row has it.
+bool any_gt_top1(const std::vector<ReportRow>& rows) {
+  for (const ReportRow& r : rows)
+    if (r.summary.query_gt_boxes) return true;
+  return false;
+}
+
 }  // namespace
 
 double peak_rss_mib() {
@@ -26,8 +33,10 @@ double peak_rss_mib() {
 }
 
 std::string format_table(const std::vector<ReportRow>& rows, const std::string& title) {
-  const std::vector<std::string> head{"features", "learner", "shots", "coarse", "dim", "episodes", "mAP50-95",
-                                      "mAP50", "acc %", "ms/im query", "ms/im enroll", "peak MiB", "size MB"};
+  const bool gt = any_gt_top1(rows);
+  std::vector<std::string> head{"features", "learner", "shots", "coarse", "dim", "episodes", "mAP50-95",
+                                "mAP50", "acc %", "ms/im query", "ms/im enroll", "peak MiB", "size MB"};
+  if (gt) head.insert(head.begin() + 9, "gt-top1 %");
   std::vector<std::vector<std::string>> cells{head};
   for (const ReportRow& r : rows) {
     const EpisodicSummary& s = r.summary;
@@ -37,6 +46,9 @@ std::string format_table(const std::vector<ReportRow>& rows, const std::string& 
                      fmt("%.1f ± %.1f", s.ms_query.mean, s.ms_query.std),
                      fmt("%.1f ± %.1f", s.ms_enroll.mean, s.ms_enroll.std), fmt("%.1f", r.peak_mib),
                      fmt("%.1f", r.size_mb) + (r.size_note.empty() ? "" : " " + r.size_note)});
+    if (gt)
+      cells.back().insert(cells.back().begin() + 9,
+                          s.query_gt_boxes ? fmt("%.1f ± %.1f", s.gt_top1.mean, s.gt_top1.std) : std::string("-"));
   }
   std::vector<size_t> w(head.size(), 0);
   for (const auto& row : cells)
@@ -64,17 +76,27 @@ std::string format_table(const std::vector<ReportRow>& rows, const std::string& 
 }
 
 std::string format_csv(const std::vector<ReportRow>& rows) {
+  const bool gt = any_gt_top1(rows);
   std::ostringstream out;
   out << "features,learner,shots,coarse,dim,episodes,map50_95_mean,map50_95_std,map50_mean,map50_std,acc_mean,acc_std,"
-         "ms_query_mean,ms_query_std,ms_enroll_mean,ms_enroll_std,peak_mib,size_mb\n";
+      << (gt ? "gt_top1_mean,gt_top1_std," : "")
+      << "ms_query_mean,ms_query_std,ms_enroll_mean,ms_enroll_std,peak_mib,size_mb\n";
   for (const ReportRow& r : rows) {
     const EpisodicSummary& s = r.summary;
     char buf[512];
-    std::snprintf(buf, sizeof buf, "%s,%s,%d,%d,%lld,%zu,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,%.3f,%.3f,%.3f,%.3f,%.1f,%.3f\n",
-                  r.features.c_str(), r.learner.c_str(), r.shots, r.coarse ? 1 : 0, static_cast<long long>(r.dim),
-                  s.episodes.size(), s.map50_95.mean, s.map50_95.std, s.map50.mean, s.map50.std, s.accuracy.mean,
-                  s.accuracy.std, s.ms_query.mean, s.ms_query.std, s.ms_enroll.mean, s.ms_enroll.std, r.peak_mib,
-                  r.size_mb);
+    std::snprintf(buf, sizeof buf, "%s,%s,%d,%d,%lld,%zu,%.4f,%.4f,%.4f,%.4f,%.4f,%.4f,", r.features.c_str(),
+                  r.learner.c_str(), r.shots, r.coarse ? 1 : 0, static_cast<long long>(r.dim), s.episodes.size(),
+                  s.map50_95.mean, s.map50_95.std, s.map50.mean, s.map50.std, s.accuracy.mean, s.accuracy.std);
+    out << buf;
+    if (gt) {
+      if (s.query_gt_boxes)
+        std::snprintf(buf, sizeof buf, "%.4f,%.4f,", s.gt_top1.mean, s.gt_top1.std);
+      else
+        std::snprintf(buf, sizeof buf, ",,");
+      out << buf;
+    }
+    std::snprintf(buf, sizeof buf, "%.3f,%.3f,%.3f,%.3f,%.1f,%.3f\n", s.ms_query.mean, s.ms_query.std,
+                  s.ms_enroll.mean, s.ms_enroll.std, r.peak_mib, r.size_mb);
     out << buf;
   }
   return out.str();

@@ -146,6 +146,33 @@ TEST(CliValues, NonNumericShotsAreNamed) {
   EXPECT_NE(r.output.find("auxft: error: --shots: 'five' is not an integer"), std::string::npos) << r.output;
 }
 
+// --query-gt-boxes adds the gt-top1 column to the table and the CSV; without
+// it the output has none.
+TEST(CliEval, QueryGtBoxesAddsTheColumnOnlyWhenGiven) {
+  const fs::path dir = fresh_dir("eval_gt");
+  const fs::path weights = write_tiny_weights(dir);
+  const CliRun synth = run_cli({"data", "synth", "--out", (dir / "synth").string(), "--quiet", "--threads", "2"}, dir);
+  ASSERT_EQ(synth.code, 0) << synth.output;
+  const std::vector<std::string> base{"eval",      "fewshot", "--model", weights.string(), "--root",
+                                      (dir / "synth").string(), "--features", "last", "--episodes", "2",
+                                      "--imgsz",   "64",      "--quiet", "--threads", "2"};
+  for (bool flag : {false, true}) {
+    SCOPED_TRACE(flag ? "--query-gt-boxes" : "default");
+    std::vector<std::string> args = base;
+    const fs::path csv = dir / (flag ? "gt.csv" : "plain.csv");
+    args.insert(args.end(), {"--csv", csv.string()});
+    if (flag) args.push_back("--query-gt-boxes");
+    const CliRun r = run_cli(args, dir);
+    EXPECT_FALSE(r.signalled) << r.output;
+    ASSERT_EQ(r.code, 0) << r.output;
+    std::ifstream in(csv);
+    const std::string text(std::istreambuf_iterator<char>(in), {});
+    EXPECT_EQ(r.output.find("gt-top1 %") != std::string::npos, flag) << r.output;
+    EXPECT_EQ(text.find(",acc_std,gt_top1_mean,gt_top1_std,ms_query_mean,") != std::string::npos, flag) << text;
+    EXPECT_EQ(text.find("gt_top1") != std::string::npos, flag) << text;
+  }
+}
+
 TEST(CliValues, NonNumericBoxIsNamed) {
   const fs::path dir = fresh_dir("box");
   const fs::path weights = write_tiny_weights(dir);

@@ -16,6 +16,7 @@
 #include "export/detector.h"
 #include "export/detector_frozen.h"
 #include "personalize/episodic.h"
+#include "personalize/gt_box_accuracy.h"
 #include "personalize/image_input.h"
 #include "train/checkpoint.h"
 #include "tests/support/temp_dirs.h"
@@ -181,6 +182,61 @@ TEST(Episodic, MaskExtraAndSquareBoxes) {
   EXPECT_FLOAT_EQ(sq.y0, 12.5f);
   EXPECT_FLOAT_EQ(sq.y1, 27.5f);
   EXPECT_FLOAT_EQ(sq2.x1 - sq2.x0, 30.0f);
+}
+
+// --query-gt-boxes: queries equal to the 1-shot support, classified against
+// prototypes from the same GT boxes, are all correct (deterministic features).
+TEST(Episodic, QueryGtBoxesOnTheSupportImagesAreAllCorrect) {
+  const auto m = load_detector(fixture().model);
+  const EvalSet set = open_pod(1);
+  FeatureOptions fo;
+  fo.kind = FeatureKind::last;
+  FeatureExtractor fx(*m, fo);
+  FeatureCache cache(fx, 64, query_nms_options());
+  const std::vector<int> idmap = set.meta().idmap_vector();
+  const Episode ep = set.episode(0);
+  const auto support = set.support_set();
+  // (Conditional only: on this untrained model the flat protonets' cos and l2
+  // distances are far below the 1e-5 offset, 1/(d + 1e-5) ties, the first prototype wins.)
+  for (const char* name : {"conditional"}) {
+    SCOPED_TRACE(name);
+    auto learner = make_learner(name, false);
+    int64_t boxes = 0;
+    for (int64_t i : ep.support) {
+      const ImageFeatures& f = cache.get((*support)[static_cast<size_t>(i)], true);
+      for (size_t b = 0; b < f.gt_vectors.size(); ++b) learner->add(f.gt_vectors[b], idmap[f.gt_fine[b]], f.gt_fine[b]);
+      boxes += static_cast<int64_t>(f.gt_fine.size());
+    }
+    GtBoxTally t;
+    for (int64_t i : ep.support) {
+      // Again from the image file (not the cached pass): the same vectors.
+      FeatureCache fresh(fx, 64, query_nms_options());
+      const ImageFeatures& f = fresh.get((*support)[static_cast<size_t>(i)], true);
+      std::vector<int> coarse;
+      for (int fine : f.gt_fine) coarse.push_back(idmap[fine]);
+      tally_gt_boxes(*learner, f.gt_vectors, coarse, f.gt_fine, t);
+    }
+    ASSERT_GT(boxes, 0);
+    EXPECT_EQ(t.boxes, boxes);
+    EXPECT_EQ(t.correct, boxes);
+    EXPECT_DOUBLE_EQ(t.percent(), 100.0);
+  }
+  // In run_episodes: the flag adds gt_top1 over every GT query box and changes nothing else.
+  EpisodicOptions eo;
+  eo.episodes = 2;
+  const EpisodicSummary plain = run_episodes(set, cache, eo);
+  eo.query_gt_boxes = true;
+  const EpisodicSummary gt = run_episodes(set, cache, eo);
+  EXPECT_FALSE(plain.query_gt_boxes);
+  ASSERT_TRUE(gt.query_gt_boxes);
+  int64_t query_boxes = 0;
+  for (int64_t i : set.episode(0).query) query_boxes += static_cast<int64_t>((*set.query_set())[static_cast<size_t>(i)].boxes.size());
+  EXPECT_EQ(gt.episodes[0].gt_boxes, query_boxes);
+  EXPECT_GE(gt.gt_top1.mean, 0.0);
+  EXPECT_LE(gt.gt_top1.mean, 100.0);
+  EXPECT_DOUBLE_EQ(gt.map50_95.mean, plain.map50_95.mean);
+  EXPECT_DOUBLE_EQ(gt.accuracy.mean, plain.accuracy.mean);
+  EXPECT_EQ(gt.episodes[0].detections, plain.episodes[0].detections);
 }
 
 TEST(Episodic, CanvasOriginalRoundTrip) {
