@@ -23,13 +23,11 @@ namespace auxft::data {
 namespace {
 namespace fs = std::filesystem;
 
-// A fresh folder of this process (tests of one binary may run in parallel
-// under ctest), removed when the process exits.
+// A fresh folder in this process's temp folder (removed at exit).
 fs::path scratch_dir(const std::string& name) {
-  const fs::path dir = fs::path(::testing::TempDir()) / (name + "_" + std::to_string(::getpid()));
+  const fs::path dir = auxft::testing::process_temp_dir("auxft_predict") / name;
   fs::remove_all(dir);
   fs::create_directories(dir);
-  auxft::testing::remove_at_exit(dir);
   return dir;
 }
 using exporting::list_sources;
