@@ -121,11 +121,10 @@ Batch DataLoader::build_batch(const std::vector<int64_t>& indices, int64_t epoch
       }
     }
     if (oracle_) {
-      it.target = oracle_(idx, s);
+      it.target = oracle_(idx, s, it.info.flipped);
       if (!it.target.defined() || it.target.dim() != 3)
         throw std::invalid_argument("DataLoader: oracle target of " + s.image + " must be [C, h, w], got " +
                                     (it.target.defined() ? shape_str(it.target.shape()) : std::string("nothing")));
-      if (it.info.flipped) it.target = hflip_target(it.target);
     }
     items.push_back(std::move(it));
   }

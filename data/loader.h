@@ -12,10 +12,11 @@
 //    skipped(), and left out of its batch (which is then smaller); a batch
 //    with no readable image is not returned.
 //  - The oracle hook, when given, is called (from worker threads, so it must
-//    be thread-safe) with the dataset index and sample of every image, and
-//    returns that image's target [C, h, w] for the un-augmented letterboxed
-//    image (e.g. from the oracle cache). The loader flips it with the image
-//    and stacks it into Batch::oracle [B, C, h, w] float32.
+//    be thread-safe) with the dataset index and sample of every image and
+//    whether the loader mirrored it, and returns that image's target
+//    [C, h, w] for the letterboxed image as served (e.g. from the oracle
+//    cache; the hook knows how its oracle's features mirror). The loader
+//    stacks them into Batch::oracle [B, C, h, w] float32.
 #pragma once
 
 #include <condition_variable>
@@ -68,7 +69,7 @@ struct Batch {
   int64_t size() const { return static_cast<int64_t>(info.size()); }
 };
 
-using OracleFn = std::function<Tensor(int64_t index, const Sample& sample)>;
+using OracleFn = std::function<Tensor(int64_t index, const Sample& sample, bool flipped)>;
 
 class DataLoader {
  public:

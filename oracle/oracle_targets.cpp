@@ -3,6 +3,7 @@
 #include <memory>
 #include <stdexcept>
 
+#include "data/transforms.h"
 #include "oracle/oracle_cache.h"
 
 namespace auxft::oracle {
@@ -18,8 +19,11 @@ data::OracleFn make_oracle_targets(const std::string& cache_dir, const data::Yol
     if (!cache->contains(s.image))
       throw std::runtime_error("train: oracle cache " + cache_dir + " has no entry for " + s.image + " (split '" + split +
                                "'); run `auxft cache-oracle` on this data first");
-  // Un-augmented target; the loader flips it together with the image.
-  return [cache](int64_t, const data::Sample& s) { return cache->get(s.image, false, true); };
+  // The cached target is the un-augmented image's; a mirrored image gets the mirrored map.
+  return [cache](int64_t, const data::Sample& s, bool flipped) {
+    Tensor t = cache->get(s.image, false, true);
+    return flipped ? data::hflip_target(t) : t;
+  };
 }
 
 }  // namespace auxft::oracle

@@ -79,10 +79,10 @@ TEST(Loader, FlipMirrorsImageBoxesAndOracleTarget) {
   o.augment.enabled = true;
   o.augment.hsv_h = o.augment.hsv_s = o.augment.hsv_v = 0;
   o.augment.fliplr = 1.0;  // always
-  auto oracle = [](int64_t, const Sample&) {
+  auto oracle = [](int64_t, const Sample&, bool flipped) {  // a hook that mirrors its map as the cache's does
     Tensor t = Tensor::empty({2, 3, 4});
     for (int64_t i = 0; i < 24; ++i) t.data<float>()[i] = static_cast<float>(100 * (i / 12) + 10 * (i / 4 % 3) + i % 4);
-    return t;
+    return flipped ? hflip_target(t) : t;
   };
   DataLoader dl(scan(root), o, oracle);
   Batch b;

@@ -101,7 +101,7 @@ TEST(OracleCacheSafety, CorruptEntryStopsTheLoaderInsteadOfTrainingOnIt) {
   lo.imgsz = kImgsz;
   lo.batch_size = 4;
   lo.workers = 2;
-  DataLoader loader(ds, lo, [cache](int64_t, const Sample& s) { return cache->get(s.image); });
+  DataLoader loader(ds, lo, [cache](int64_t, const Sample& s, bool) { return cache->get(s.image); });
   Batch b;
   const std::string why = cache_error_of([&] {
     while (loader.next(b)) {
