@@ -113,7 +113,7 @@ Batch DataLoader::build_batch(const std::vector<int64_t>& indices, int64_t epoch
       // One generator per (seed, epoch, sample): the same draws whichever
       // worker builds the batch. Draw order: HSV gains, then the flip.
       Generator g(mix_seed(mix_seed(opt_.seed, static_cast<uint64_t>(epoch)), static_cast<uint64_t>(idx)));
-      hsv_jitter(it.canvas, aug.hsv_h, aug.hsv_s, aug.hsv_v, g);
+      if (aug.hsv) hsv_jitter(it.canvas, aug.hsv_h, aug.hsv_s, aug.hsv_v, g);
       if (g.uniform() < aug.fliplr) {
         hflip_image(it.canvas);
         hflip_boxes(it.boxes);

@@ -45,7 +45,14 @@ std::vector<Box> boxes_to_canvas(const std::vector<Box>& boxes, const Letterbox&
 struct AugmentOptions {
   bool enabled = false;
   double fliplr = 0.5;                           // probability of a horizontal flip
+  bool hsv = true;                               // HSV jitter on (off for cached oracle targets)
   double hsv_h = 0.015, hsv_s = 0.7, hsv_v = 0.4;  // ultralytics defaults
+  // Geometric augmentations of ultralytics v8_transforms (yolov8.md 6.3). They
+  // move pixels between oracle cells, so the loader refuses them together with
+  // an oracle hook (a cached target): the teacher must see the augmented canvas.
+  double mosaic = 0.0;             // probability of a 2x2 mosaic (ultralytics 1.0)
+  bool random_perspective = false; // RandomPerspective after the mosaic / letterbox
+  double degrees = 0, translate = 0.1, scale = 0.5, shear = 0, perspective = 0;
 };
 
 // ultralytics RandomHSV: gains g = U(-1,1)^3 * (h,s,v) + 1, then LUTs in
