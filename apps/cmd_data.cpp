@@ -1,14 +1,18 @@
 // `auxft data ...`: dataset tools (docs/data.md).
-//   auxft data synth --out DIR [--seed S] [--scale small|full]
+//   auxft data synth --out DIR [--seed S] [--world v1|v2] [--scale small|full|paper]
 //   auxft data openimages --src OI_ROOT --out DIR [--splits train,validation,test] [--replace]
 //   auxft data check --data data.yaml [--split train] [--lenient] [--verify-images]
+//   auxft data perseg --src RAW --out DIR [--episodes N] [--seed S] [--replace]
+//   auxft data core50 --src RAW --out DIR [--bbox DIR] [--sessions 1,2] [--frame-step K] [--replace]
 #include <chrono>
 #include <cstdio>
 #include <memory>
 #include <sstream>
 
 #include "apps/command.h"
+#include "datasets/core50_convert.h"
 #include "datasets/openimages.h"
+#include "datasets/perseg_convert.h"
 #include "datasets/synth.h"
 #include "data/yolo_dataset.h"
 
@@ -28,8 +32,13 @@ void add_synth(CLI::App& data) {
   CLI::App* cmd = data.add_subcommand("synth", "render the synthetic benchmark (OpenImages layout + POD layout)");
   cmd->add_option("--out", opt->out, "output folder")->required();
   cmd->add_option("--seed", opt->seed, "random seed (same seed, same files)")->capture_default_str();
-  cmd->add_option("--scale", opt->scale, "small (seconds) or full")
-      ->check(CLI::IsMember({"small", "full"}))
+  cmd->add_option("--world", opt->world,
+                  "v1 (instances differ by hue) or v2 (class = shape + colour family, instances differ by pattern, "
+                  "placement, marks; built for distillation headroom, docs/data.md 4.1)")
+      ->check(CLI::IsMember({"v1", "v2"}))
+      ->capture_default_str();
+  cmd->add_option("--scale", opt->scale, "small (seconds), full (v1 only) or paper (v2 only: the paper experiment's size)")
+      ->check(CLI::IsMember({"small", "full", "paper"}))
       ->capture_default_str();
   cmd->add_option("--remap", opt->remap, "class remap table (default: data/tables/openimages_auxft31.csv)");
   cmd->add_option("--threads", opt->threads, "worker threads (0 = all cores)")->capture_default_str()->check(ThreadCount);
@@ -109,12 +118,86 @@ void add_check(CLI::App& data) {
   });
 }
 
+// "1,5" -> {1, 5}; a bad item is an error naming the option.
+std::vector<int> parse_int_list(const std::string& text, const char* option) {
+  std::vector<int> out;
+  for (const auto& item : split_commas(text)) out.push_back(util::parse_int(item, option));
+  return out;
+}
+
+void add_place_mode(CLI::App* cmd, std::string& place) {
+  cmd->add_option("--mode", place, "how images get in place: auto (hard link, else copy), hardlink, symlink, copy")
+      ->check(CLI::IsMember({"auto", "hardlink", "symlink", "copy"}))
+      ->capture_default_str();
+}
+
+void add_perseg(CLI::App& data) {
+  auto opt = std::make_shared<datasets::PerSegConvertOptions>();
+  auto place = std::make_shared<std::string>("auto");
+  CLI::App* cmd = data.add_subcommand(
+      "perseg", "convert the raw PerSeg download (Images/<object>/, Annotations/<object>/ masks) for `eval fewshot`");
+  cmd->add_option("--src", opt->src, "PerSeg folder holding Images/ and Annotations/ (or PerSeg/)")->required();
+  cmd->add_option("--out", opt->out, "output folder (images/, labels/, episodes.json, data.yaml)")->required();
+  cmd->add_option("--meta", opt->meta,
+                  "yaml with fine_names, coarse_names, idmap (default: data/tables/perseg.yaml, the reference's); "
+                  "object folders it does not list are skipped");
+  cmd->add_option("--episodes", opt->episodes, "episodes to draw")->capture_default_str();
+  cmd->add_option("--shots", opt->shots, "support images per object and episode")->capture_default_str();
+  cmd->add_option("--seed", opt->seed, "seed of the episode draw (same seed, same episodes.json)")->capture_default_str();
+  cmd->add_option("--max-images", opt->max_images, "at most N images per object, in name order (0 = all)")
+      ->capture_default_str();
+  add_place_mode(cmd, *place);
+  cmd->add_flag("--replace", opt->replace,
+                "--out holds an earlier conversion of other inputs: delete the files it wrote and convert afresh");
+  cmd->add_flag("--quiet", opt->quiet, "no progress output");
+  cmd->callback([opt, place] {
+    opt->place = data::parse_place_mode(*place);
+    std::printf("%s", datasets::format_report(datasets::convert_perseg(*opt)).c_str());
+  });
+}
+
+void add_core50(CLI::App& data) {
+  auto opt = std::make_shared<datasets::Core50ConvertOptions>();
+  auto place = std::make_shared<std::string>("auto");
+  auto sessions = std::make_shared<std::string>();
+  auto shots = std::make_shared<std::string>("1,5");
+  CLI::App* cmd = data.add_subcommand(
+      "core50", "convert the raw CORe50 download (core50_350x350/sN/oM/*.png + bbox/) for `eval fewshot`");
+  cmd->add_option("--src", opt->src, "folder holding core50_350x350/ (and bbox/), or core50_350x350 itself")->required();
+  cmd->add_option("--out", opt->out, "output folder (train/, episodes_{S}shot.json, data.yaml)")->required();
+  cmd->add_option("--bbox", opt->bbox, "the extracted bbox.zip (sN/CropC_oM.txt); default: searched next to --src");
+  cmd->add_option("--meta", opt->meta, "yaml with fine_names, coarse_names, idmap (default: data/tables/core50.yaml)");
+  cmd->add_option("--sessions", *sessions, "comma-separated session numbers (default: every sN present)");
+  cmd->add_option("--frame-step", opt->frame_step, "keep every K-th frame of each object and session")
+      ->capture_default_str();
+  cmd->add_option("--max-frames", opt->max_frames, "then at most N frames per object and session (0 = all)")
+      ->capture_default_str();
+  cmd->add_option("--shots", *shots, "comma-separated support shots S, one episodes_{S}shot.json each")
+      ->capture_default_str();
+  cmd->add_option("--episodes", opt->episodes, "episodes per file")->capture_default_str();
+  cmd->add_option("--queries", opt->queries, "query frames per object and episode (0 = all its other frames)")
+      ->capture_default_str();
+  cmd->add_option("--seed", opt->seed, "seed of the episode draw")->capture_default_str();
+  add_place_mode(cmd, *place);
+  cmd->add_flag("--replace", opt->replace,
+                "--out holds an earlier conversion of other inputs: delete the files it wrote and convert afresh");
+  cmd->add_flag("--quiet", opt->quiet, "no progress output");
+  cmd->callback([opt, place, sessions, shots] {
+    opt->place = data::parse_place_mode(*place);
+    opt->sessions = parse_int_list(*sessions, "--sessions");
+    opt->shots = parse_int_list(*shots, "--shots");
+    std::printf("%s", datasets::format_report(datasets::convert_core50(*opt)).c_str());
+  });
+}
+
 void setup_data(CLI::App& root) {
-  CLI::App* data = root.add_subcommand("data", "datasets: synthetic benchmark, OpenImages import, checks");
+  CLI::App* data = root.add_subcommand("data", "datasets: synthetic benchmark, OpenImages import, PerSeg/CORe50 converters, checks");
   data->require_subcommand(1);
   add_synth(*data);
   add_openimages(*data);
   add_check(*data);
+  add_perseg(*data);
+  add_core50(*data);
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <variant>
 
 #include "apps/command.h"
+#include "apps/train_cli.h"
 #include "train/trainer.h"
 
 namespace auxft::apps {
@@ -34,6 +35,8 @@ CLI::Validator finite_number(double min, bool min_allowed, double max = INFINITY
       "FINITE");
 }
 
+}  // namespace
+
 // The options given on the command line, by long name without "--" (for --resume's check).
 std::set<std::string> given_options(const CLI::App& cmd) {
   std::set<std::string> given;
@@ -41,6 +44,8 @@ std::set<std::string> given_options(const CLI::App& cmd) {
     if (opt->count() > 0 && !opt->get_lnames().empty()) given.insert(opt->get_lnames().front());
   return given;
 }
+
+namespace {
 
 CLI::Validator validator_for(const train::OptionCheck& c) {
   switch (c.kind) {
@@ -55,6 +60,8 @@ CLI::Validator validator_for(const train::OptionCheck& c) {
   }
   return CLI::Validator();
 }
+
+}  // namespace
 
 // One row of train/train_options.def on the command line, bound to o.
 void add_train_option(CLI::App& cmd, const std::shared_ptr<train::TrainOptions>& o,
@@ -81,6 +88,8 @@ void add_train_option(CLI::App& cmd, const std::shared_ptr<train::TrainOptions>&
       return;
   }
 }
+
+namespace {
 
 void setup(CLI::App& root) {
   auto o = std::make_shared<train::TrainOptions>();

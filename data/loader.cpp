@@ -1,16 +1,53 @@
 #include "data/loader.h"
 
 #include <algorithm>
+#include <array>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <sstream>
 #include <system_error>
+#include <utility>
 
 #include "data/image.h"
 #include "data/image_check.h"
+#include "data/mosaic.h"
+#include "data/random_perspective.h"
 #include "data/seeding.h"
 #include "util/threads.h"
 
 namespace auxft::data {
+
+namespace {
+
+void check_augment_options(const AugmentOptions& a, int imgsz, bool has_oracle_hook) {
+  auto num = [](double v) {
+    std::ostringstream os;
+    os << v;
+    return os.str();
+  };
+  if (!(a.mosaic >= 0 && a.mosaic <= 1))
+    throw std::invalid_argument("DataLoader: augment.mosaic must be in [0, 1], got " + num(a.mosaic));
+  const std::pair<const char*, double> ranges[] = {{"degrees", a.degrees}, {"translate", a.translate},
+                                                   {"scale", a.scale},     {"shear", a.shear},
+                                                   {"perspective", a.perspective}};
+  for (const auto& [name, v] : ranges)
+    if (!std::isfinite(v) || v < 0)
+      throw std::invalid_argument(std::string("DataLoader: augment.") + name + " must be finite and >= 0, got " +
+                                  num(v));
+  if (!a.enabled || (a.mosaic == 0 && !a.random_perspective)) return;
+  if (a.mosaic > 0 && imgsz % 2)
+    throw std::invalid_argument("DataLoader: augment.mosaic needs an even imgsz (the mosaic border is -imgsz/2), got " +
+                                std::to_string(imgsz));
+  if (has_oracle_hook)
+    throw std::invalid_argument("DataLoader: augment.mosaic (" + num(a.mosaic) + ") and augment.random_perspective (" +
+                                (a.random_perspective ? "on" : "off") +
+                                ") cannot be used with an oracle hook: a cached target cannot follow pixels moved "
+                                "between oracle cells; set mosaic 0 and random_perspective off, or compute the "
+                                "teacher online on Batch::images");
+}
+
+}  // namespace
 
 DataLoader::DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions opt, OracleFn oracle)
     : ds_(std::move(dataset)), opt_(std::move(opt)), oracle_(std::move(oracle)) {
@@ -18,6 +55,7 @@ DataLoader::DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions
   if (opt_.batch_size < 1 || opt_.imgsz < 1)
     throw std::invalid_argument("DataLoader: batch_size and imgsz must be >= 1");
   util::checked_thread_count(opt_.workers, "DataLoader: workers");
+  check_augment_options(opt_.augment, opt_.imgsz, static_cast<bool>(oracle_));
   if (opt_.indices.empty()) {
     base_.resize(ds_->size());
     for (size_t i = 0; i < base_.size(); ++i) base_[i] = static_cast<int64_t>(i);
@@ -71,56 +109,106 @@ std::vector<int64_t> DataLoader::epoch_order(int64_t epoch) const {
   return order;
 }
 
+struct DataLoader::Item {
+  cv::Mat canvas;
+  std::vector<Box> boxes;
+  ImageInfo info;
+  Tensor target;
+};
+
+cv::Mat DataLoader::read_or_skip(const Sample& s) const {
+  // check_image_file catches truncated files that libjpeg would decode
+  // with grey rows; read_image (data/image.h) reports undecodable ones.
+  std::string why = check_image_file(s.image);
+  cv::Mat img;
+  if (why.empty()) {
+    try {
+      img = read_image(s.image);
+    } catch (const std::exception& e) {
+      why = e.what();
+    }
+  } else {
+    why = s.image + ": " + why;
+  }
+  if (!why.empty()) {
+    std::lock_guard<std::mutex> lock(skip_mu_);
+    if (skipped_.insert(why).second) std::fprintf(stderr, "warning: %s (image skipped)\n", why.c_str());
+    return {};
+  }
+  return img;
+}
+
+void DataLoader::augment_geometry(const cv::Mat& img, const Sample& s, Item& it, Generator& g) const {
+  const AugmentOptions& aug = opt_.augment;
+  const int S = opt_.imgsz;
+  const bool mosaic = aug.mosaic > 0 && !(g.uniform() > aug.mosaic);  // ultralytics: skip if U(0,1) > p
+  PerspectiveOptions jitter{aug.degrees, aug.translate, aug.scale, aug.shear, aug.perspective};
+  if (!aug.random_perspective) jitter = {0, 0, 0, 0, 0};  // the mosaic's centre crop only
+  if (mosaic) {
+    std::array<MosaicTile, 4> tiles;
+    tiles[0] = {resize_long_side(img, S, true), s.boxes};
+    for (int k = 0; k < 3; ++k) it.info.mosaic_partners.push_back(base_[g.randint(base_.size())]);
+    const MosaicCentre centre = draw_mosaic_centre(S, g);
+    for (int k = 0; k < 3; ++k) {
+      const Sample& p = (*ds_)[static_cast<size_t>(it.info.mosaic_partners[static_cast<size_t>(k)])];
+      const cv::Mat pimg = read_or_skip(p);
+      if (!pimg.empty()) tiles[static_cast<size_t>(k + 1)] = {resize_long_side(pimg, S, true), p.boxes};
+    }
+    const MosaicCanvas m = mosaic4(tiles, S, centre);
+    Letterbox& lb = it.info.letterbox;
+    lb.resized_w = tiles[0].image.cols, lb.resized_h = tiles[0].image.rows, lb.size = S;
+    const Warped w = random_perspective(m.image, m.boxes, -S / 2, jitter, g);
+    it.canvas = w.image;
+    it.boxes = to_normalised_boxes(w.boxes, S, S);
+    it.info.mosaic = it.info.warped = true;
+    return;
+  }
+  it.canvas = letterbox_square(resize_long_side(img, S, true), S, it.info.letterbox);
+  it.boxes = boxes_to_canvas(s.boxes, it.info.letterbox);
+  if (!aug.random_perspective) return;
+  const Warped w = random_perspective(it.canvas, to_pixel_boxes(it.boxes, S, S), 0, jitter, g);
+  it.canvas = w.image;
+  it.boxes = to_normalised_boxes(w.boxes, S, S);
+  it.info.warped = true;
+}
+
+bool DataLoader::build_item(int64_t idx, int64_t epoch, Item& it) const {
+  const Sample& s = (*ds_)[static_cast<size_t>(idx)];
+  const cv::Mat img = read_or_skip(s);
+  if (img.empty()) return false;
+  const int S = opt_.imgsz;
+  const AugmentOptions& aug = opt_.augment;
+  it.info.path = s.image;
+  it.info.index = idx;
+  it.info.letterbox.orig_w = img.cols;
+  it.info.letterbox.orig_h = img.rows;
+  if (!aug.enabled) {
+    it.canvas = letterbox_square(resize_long_side(img, S, false), S, it.info.letterbox);
+    it.boxes = boxes_to_canvas(s.boxes, it.info.letterbox);
+    return true;
+  }
+  // One generator per (seed, epoch, sample): the same draws whichever worker
+  // builds the batch; draw order in loader.h.
+  Generator g(mix_seed(mix_seed(opt_.seed, static_cast<uint64_t>(epoch)), static_cast<uint64_t>(idx)));
+  augment_geometry(img, s, it, g);
+  if (aug.hsv) hsv_jitter(it.canvas, aug.hsv_h, aug.hsv_s, aug.hsv_v, g);
+  if (g.uniform() < aug.fliplr) {
+    hflip_image(it.canvas);
+    hflip_boxes(it.boxes);
+    it.info.flipped = true;
+  }
+  return true;
+}
+
 Batch DataLoader::build_batch(const std::vector<int64_t>& indices, int64_t epoch) const {
-  struct Item {
-    cv::Mat canvas;
-    std::vector<Box> boxes;
-    ImageInfo info;
-    Tensor target;
-  };
   std::vector<Item> items;
   items.reserve(indices.size());
   const int S = opt_.imgsz;
-  const AugmentOptions& aug = opt_.augment;
   for (int64_t idx : indices) {
-    const Sample& s = (*ds_)[static_cast<size_t>(idx)];
-    // check_image_file catches truncated files that libjpeg would decode
-    // with grey rows; read_image (data/image.h) reports undecodable ones.
-    std::string why = check_image_file(s.image);
-    cv::Mat img;
-    if (why.empty()) {
-      try {
-        img = read_image(s.image);
-      } catch (const std::exception& e) {
-        why = e.what();
-      }
-    } else {
-      why = s.image + ": " + why;
-    }
-    if (!why.empty()) {
-      std::lock_guard<std::mutex> lock(skip_mu_);
-      if (skipped_.insert(why).second) std::fprintf(stderr, "warning: %s (image skipped)\n", why.c_str());
-      continue;
-    }
     Item it;
-    it.info.path = s.image;
-    it.info.index = idx;
-    it.info.letterbox.orig_w = img.cols;
-    it.info.letterbox.orig_h = img.rows;
-    it.canvas = letterbox_square(resize_long_side(img, S, aug.enabled), S, it.info.letterbox);
-    it.boxes = boxes_to_canvas(s.boxes, it.info.letterbox);
-    if (aug.enabled) {
-      // One generator per (seed, epoch, sample): the same draws whichever
-      // worker builds the batch. Draw order: HSV gains, then the flip.
-      Generator g(mix_seed(mix_seed(opt_.seed, static_cast<uint64_t>(epoch)), static_cast<uint64_t>(idx)));
-      if (aug.hsv) hsv_jitter(it.canvas, aug.hsv_h, aug.hsv_s, aug.hsv_v, g);
-      if (g.uniform() < aug.fliplr) {
-        hflip_image(it.canvas);
-        hflip_boxes(it.boxes);
-        it.info.flipped = true;
-      }
-    }
+    if (!build_item(idx, epoch, it)) continue;
     if (oracle_) {
+      const Sample& s = (*ds_)[static_cast<size_t>(idx)];
       it.target = oracle_(idx, s, it.info.flipped);
       if (!it.target.defined() || it.target.dim() != 3)
         throw std::invalid_argument("DataLoader: oracle target of " + s.image + " must be [C, h, w], got " +

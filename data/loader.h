@@ -1,5 +1,6 @@
-// DataLoader: batches of letterboxed images (+ boxes, + optional oracle
-// targets) from a YoloDataset, decoded on worker threads with prefetch.
+// DataLoader: batches of letterboxed (or mosaic / warped) images (+ boxes,
+// + optional oracle targets) from a YoloDataset, decoded on worker threads
+// with prefetch.
 //
 // Contract:
 //  - Deterministic for (seed, epoch): the order (a seeded Fisher-Yates
@@ -10,13 +11,32 @@
 //    drop_last the final partial batch is left out.
 //  - An unreadable or truncated image is reported once on stderr, listed in
 //    skipped(), and left out of its batch (which is then smaller); a batch
-//    with no readable image is not returned.
+//    with no readable image is not returned. An unreadable mosaic partner is
+//    reported the same way and leaves its quadrant at 114.
 //  - The oracle hook, when given, is called (from worker threads, so it must
 //    be thread-safe) with the dataset index and sample of every image and
 //    whether the loader mirrored it, and returns that image's target
 //    [C, h, w] for the letterboxed image as served (e.g. from the oracle
 //    cache; the hook knows how its oracle's features mirror). The loader
 //    stacks them into Batch::oracle [B, C, h, w] float32.
+//
+// Augmentation (augment.enabled), the ultralytics v8_transforms order
+// (yolov8.md §6.3), per sample:
+//   [mosaic (p = augment.mosaic; data/mosaic.h) | resize + letterbox]
+//   -> random perspective (data/random_perspective.h): after a mosaic always
+//      (border -S/2 crops the 2S canvas to S; with random_perspective off all
+//      its ranges are 0, a plain centre crop), otherwise only when
+//      augment.random_perspective (border 0)
+//   -> HSV (augment.hsv) -> horizontal flip (p = augment.fliplr).
+// All draws come from one Generator(mix_seed(mix_seed(seed, epoch), index)),
+// in this order: [mosaic > 0: u ~ U(0,1), a mosaic unless u > mosaic;
+// mosaic: 3 partners (randint over the sample set), yc, xc] [warp: the 8
+// RandomPerspective draws] [hsv: 3 gains] [flip: u ~ U(0,1)]. With mosaic 0
+// and random_perspective off nothing is drawn before the HSV gains, so the
+// batches are those of the letterbox + HSV + flip loader bit for bit.
+// A cached target cannot follow pixels moved between oracle cells: the
+// constructor refuses an oracle hook with augmentation enabled and mosaic > 0
+// or random_perspective (compute the teacher on Batch::images instead).
 #pragma once
 
 #include <condition_variable>
@@ -54,11 +74,21 @@ struct BatchBox {
   float cx = 0, cy = 0, w = 0, h = 0;  // normalised to the imgsz x imgsz canvas
 };
 
+// What a served image is. Validation (never augmented) maps predictions back
+// with `letterbox`; for augmented samples it is informational:
+//  - mosaic: letterbox holds the sample's own file size and resized size,
+//    padding 0 and size S; it does not map the canvas to the file (the canvas
+//    is a crop of four images). warped is true.
+//  - warped without mosaic: letterbox is that of the canvas before the warp.
+//  - flipped: the final canvas (after mosaic / warp / HSV) was mirrored.
 struct ImageInfo {
   std::string path;
   int64_t index = 0;   // in the dataset
   Letterbox letterbox; // sizes and padding, to map predictions back (auxft.md §6.6)
   bool flipped = false;
+  bool mosaic = false;                    // a 2x2 mosaic with these partners (dataset indices)
+  std::vector<int64_t> mosaic_partners;   // top right, bottom left, bottom right
+  bool warped = false;                    // random perspective (or the mosaic crop) applied
 };
 
 struct Batch {
@@ -96,6 +126,13 @@ class DataLoader {
   Batch build_batch(const std::vector<int64_t>& indices, int64_t epoch) const;
 
  private:
+  struct Item;
+  // The served canvas, boxes and info of one sample; false if its image is unreadable.
+  bool build_item(int64_t idx, int64_t epoch, Item& it) const;
+  // Mosaic or warp (the geometric steps before HSV); draws from g.
+  void augment_geometry(const cv::Mat& img, const Sample& s, Item& it, Generator& g) const;
+  // Reads an image; reports it (once) and returns an empty Mat when it cannot.
+  cv::Mat read_or_skip(const Sample& s) const;
   void worker_loop();
   void start_workers();  // throws (after joining the ones started) if the system refuses a thread
   void stop_workers();

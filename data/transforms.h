@@ -9,12 +9,12 @@
 //     ultralytics LetterBox (data/letterbox.h) with scaleup off;
 //  3. boxes_to_canvas: normalised image boxes -> normalised canvas boxes,
 //     shifted by the unrounded d/2 as ultralytics does;
-//  4. train augmentations that keep a cached oracle target valid: HSV jitter
-//     (the oracle was computed on the un-jittered image; colour jitter is the
-//     one change AuXFT's teacher also sees only approximately) and the
-//     horizontal flip, which must flip the oracle target too.
-// Only these two augmentations are offered: mosaic and affine warps would
-// break the correspondence with a cached oracle feature map.
+//  4. the photometric and flip augmentations: HSV jitter and the horizontal
+//     flip (which must flip a cached oracle target too).
+// The geometric augmentations (mosaic, random perspective) are in
+// data/mosaic.h and data/random_perspective.h; the loader (data/loader.h)
+// runs all of them in the ultralytics order and refuses the geometric ones
+// with a cached oracle target, which cannot follow the moved pixels.
 #pragma once
 
 #include <opencv2/core.hpp>

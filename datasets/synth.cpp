@@ -27,7 +27,36 @@ namespace fs = std::filesystem;
 
 namespace synth {
 
-ScaleConfig scale_config(const std::string& scale) {
+namespace {
+
+// World v2 (docs/data.md §4.1): long side 320 px, objects large enough to
+// cover several 14x14 oracle cells at --imgsz 224.
+ScaleConfig scale_config_v2(const std::string& scale) {
+  ScaleConfig c;
+  c.world = World::kV2;
+  if (scale == "small") {
+    c.train = 160, c.validation = 40, c.test = 20, c.instance_pool = 40;
+  } else if (scale == "paper") {
+    // 400 instances per class; renders in well under 2 min on 2 cores and
+    // trains BASE in ~10 min at 224 (docs/data.md §4.1).
+    c.train = 1200, c.validation = 150, c.test = 50, c.instance_pool = 400;
+  } else {
+    throw std::invalid_argument("unknown synth scale '" + scale + "' for world v2 (small or paper)");
+  }
+  c.sizes = {{320, 240}, {240, 320}, {288, 288}, {320, 256}, {256, 320}, {320, 224}};
+  c.oi_min = 0.25, c.oi_max = 0.6;
+  c.support_min = 0.5, c.support_max = 0.75;
+  c.val_min = 0.45, c.val_max = 0.58;
+  // Upright POD objects: a stripe's orientation is an instance cue only if
+  // support and query agree on it (docs/data.md §4.1, changes after measuring).
+  c.pod_rotation_deg = 0;
+  return c;
+}
+
+}  // namespace
+
+ScaleConfig scale_config(const std::string& scale, const std::string& world) {
+  if (parse_world(world) == World::kV2) return scale_config_v2(scale);
   ScaleConfig c;
   if (scale == "small") {
     // Small enough to render in a few seconds on 2 cores (tests, default job).
@@ -37,7 +66,7 @@ ScaleConfig scale_config(const std::string& scale) {
     c.train = 20000, c.validation = 2000, c.test = 1000, c.instance_pool = 400;
     c.sizes = {{672, 504}, {504, 672}, {640, 640}, {672, 448}, {448, 672}, {600, 600}};
   } else {
-    throw std::invalid_argument("unknown synth scale '" + scale + "' (small or full)");
+    throw std::invalid_argument("unknown synth scale '" + scale + "' for world v1 (small or full)");
   }
   return c;
 }
@@ -127,7 +156,9 @@ ImageResult render_oi_image(const SynthOptions& opt, const ScaleConfig& sc, cons
   Generator g(mix_seed(mix_seed(opt.seed, 0x0100ull + static_cast<uint64_t>(split_code)), static_cast<uint64_t>(index)));
   const auto [w, h] = sc.sizes[g.randint(sc.sizes.size())];
   SceneSpec spec;
+  spec.world = sc.world;
   spec.width = w, spec.height = h;
+  spec.min_size = sc.oi_min, spec.max_size = sc.oi_max;
   const int n_obj = g.uniform() < 0.05 ? 0 : 1 + static_cast<int>(g.randint(5));
   for (int k = 0; k < n_obj; ++k) {
     ObjectRequest r;
@@ -171,6 +202,7 @@ void write_ground_truth(const std::string& path, const SynthOptions& opt, const 
   j["generator"] = "auxft data synth";
   j["seed"] = opt.seed;
   j["scale"] = opt.scale;
+  j["world"] = opt.world;
   j["note"] = "boxes the importer must produce per AuXFT class: IsDepiction == 1 rows and classes outside the remap table excluded";
   j["names"] = rep.target_names;
   for (const auto& s : rep.splits) {
@@ -192,7 +224,7 @@ void write_ground_truth(const std::string& path, const SynthOptions& opt, const 
 SynthReport generate_synth(const SynthOptions& opt) {
   using namespace synth;
   if (opt.out.empty()) throw std::invalid_argument("synth: no output folder");
-  ScaleConfig sc = scale_config(opt.scale);
+  ScaleConfig sc = scale_config(opt.scale, opt.world);
   if (opt.train_images >= 0) sc.train = opt.train_images;
   if (opt.val_images >= 0) sc.validation = opt.val_images;
   if (opt.test_images >= 0) sc.test = opt.test_images;

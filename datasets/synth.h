@@ -18,6 +18,9 @@
 //               around the instance (val_crop*/), YOLO labels with fine ids,
 //               class_to_images.json and data.yaml (names = fine names,
 //               coarse_names = the 31 AuXFT classes, fine_names, idmap).
+// SynthOptions::world picks the appearance model: v1 (instances differ by
+// hue) or v2 (a class is its shape and colour family; instances differ by
+// pattern, placement and marks; datasets/synth_world_v2.h, docs/data.md §4.1).
 // Deterministic for a seed: every image is a pure function of (seed, split,
 // index), so the thread count does not change the output.
 #pragma once
@@ -31,7 +34,8 @@ namespace auxft::datasets {
 struct SynthOptions {
   std::string out;
   uint64_t seed = 0;
-  std::string scale = "small";  // "small" (seconds; tests, default job) or "full"
+  std::string world = "v1";     // "v1" (hue-coded instances) or "v2" (shape classes, colour families; docs/data.md §4.1)
+  std::string scale = "small";  // v1: "small" (seconds; tests, default job) or "full"; v2: "small" or "paper"
   std::string remap;            // remap table; empty = find_table(kRemapTableName)
   int threads = 0;              // 0 = hardware concurrency; 1..util::kMaxThreads, else std::invalid_argument
   bool quiet = false;

@@ -24,13 +24,15 @@ const std::vector<SynthClass>& synth_classes() {
   return classes;
 }
 
-namespace {
-
 cv::Vec3b hsv_colour(double h, double s, double v) {
+  h = std::fmod(h, 360.0);
+  if (h < 0) h += 360.0;
   cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(h / 2.0, s * 255.0, v * 255.0)), bgr;  // OpenCV H is 0..179
   cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
   return bgr.at<cv::Vec3b>(0, 0);
 }
+
+namespace {
 
 cv::Vec3b lerp(const cv::Vec3b& a, const cv::Vec3b& b, double t) {
   cv::Vec3b r;
@@ -82,6 +84,32 @@ double shade(Shape shape, double u, double v) {
   }
 }
 
+// The instance's small marks, drawn over `region` only (world v2).
+void draw_marks(cv::Mat& bgr, const cv::Mat& region, const Appearance& a, const cv::Rect& extent) {
+  cv::Mat marks = cv::Mat::zeros(bgr.size(), CV_8U);
+  for (const Mark& m : a.marks) {
+    const cv::Point c(extent.x + static_cast<int>(m.u * extent.width), extent.y + static_cast<int>(m.v * extent.height));
+    const int r = std::max(2, static_cast<int>(m.size * kCanvasH / 2));
+    if (m.square) cv::rectangle(marks, cv::Rect(c.x - r, c.y - r, 2 * r, 2 * r), cv::Scalar(255), cv::FILLED);
+    else cv::circle(marks, c, r, cv::Scalar(255), cv::FILLED, cv::LINE_AA);
+  }
+  const cv::Mat mc(bgr.size(), CV_8UC3, cv::Scalar(a.mark_colour[0], a.mark_colour[1], a.mark_colour[2]));
+  mc.copyTo(bgr, marks & region);
+}
+
+// Whether the pattern applies at extent-relative point (u, v).
+bool in_placement(Placement p, double u, double v) {
+  switch (p) {
+    case Placement::kWhole: return true;
+    case Placement::kTop: return v < 0.5;
+    case Placement::kBottom: return v >= 0.5;
+    case Placement::kLeft: return u < 0.5;
+    case Placement::kRight: return u >= 0.5;
+    case Placement::kBand: return v >= 0.3 && v < 0.7;
+  }
+  return true;
+}
+
 // Fills the pixels of `region` (CV_8U mask) with the instance's pattern and
 // shading; regions outside keep their value.
 void paint_region(cv::Mat& bgr, const cv::Mat& region, const Appearance& a, Shape shape, bool flat,
@@ -98,13 +126,14 @@ void paint_region(cv::Mat& bgr, const cv::Mat& region, const Appearance& a, Shap
     cv::Vec3b* px = bgr.ptr<cv::Vec3b>(y);
     for (int x = 0; x < bgr.cols; ++x) {
       if (!m[x]) continue;
-      const cv::Vec3b c = lerp(a.c1, a.c2, field(x, y));
       const double u = (x - extent.x) / std::max(1.0, static_cast<double>(extent.width));
       const double v = (y - extent.y) / std::max(1.0, static_cast<double>(extent.height));
+      const cv::Vec3b c = in_placement(a.placement, u, v) ? lerp(a.c1, a.c2, field(x, y)) : a.c1;
       const double s = flat ? 1.0 : shade(shape, u, v);
       for (int k = 0; k < 3; ++k) px[x][k] = cv::saturate_cast<uint8_t>(c[k] * s);
     }
   }
+  if (!a.marks.empty()) draw_marks(bgr, region, a, extent);
 }
 
 int canvas_width(Shape s) {
@@ -243,6 +272,7 @@ ObjectImage render_object(const SynthClass& cls, const Appearance& a, bool flat)
       Appearance orange = a;  // a cone is always orange with white bands
       orange.c1 = cv::Vec3b(0, 110, 255);
       orange.pattern = Pattern::kSolid;
+      orange.marks.clear();
       paint_region(o.bgr, body, orange, cls.shape, flat, cv::Rect(0, 0, W, H));
       for (int band : {30, 58}) {
         cv::Mat stripe = cv::Mat::zeros(H, W, CV_8U);

@@ -44,13 +44,35 @@ constexpr int kCanvasH = 192;  // canonical object height in pixels
 enum class Pattern : int { kSolid, kStripes, kDiagonal, kChecker, kDots, kGradient, kRings, kBlotches };
 constexpr int kNumPatterns = 8;
 
+// Where the pattern (the second colour) lies on the body (world v2; v1 uses kWhole).
+enum class Placement : int { kWhole, kTop, kBottom, kLeft, kRight, kBand };
+constexpr int kNumPlacements = 6;
+
+// A small mark on the body (world v2): a dot or a square at a fixed place.
+struct Mark {
+  double u = 0.5, v = 0.5;  // centre, as fractions of the body's extent
+  double size = 0.06;       // side / diameter as a fraction of kCanvasH
+  bool square = false;
+};
+
 struct Appearance {
   cv::Vec3b c1, c2, c3;  // main, pattern and detail colours (BGR)
   Pattern pattern = Pattern::kSolid;
   double period = 16;    // pattern period in canvas pixels
   double angle = 0;      // pattern orientation (radians)
   uint64_t texture_seed = 0;
+  Placement placement = Placement::kWhole;
+  std::vector<Mark> marks;  // drawn in mark_colour over the body
+  cv::Vec3b mark_colour{255, 255, 255};
 };
+
+// Personal (POD) instances: kPersonalPerClass per coarse class, with ids
+// kPersonalBase + 0.. (pre-training pools use ids < kPersonalBase).
+constexpr int kPersonalPerClass = 3;
+constexpr int kPersonalBase = 1000;
+
+// A BGR colour from hue (degrees, any value; taken mod 360), saturation and value in [0, 1].
+cv::Vec3b hsv_colour(double h, double s, double v);
 
 // The appearance of instance `instance` of class `cls`; a pure function of
 // its arguments. Instances with different ids get different colours and, for

@@ -18,9 +18,8 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr int kPersonal = 3;          // personal instances per coarse class (POD)
-constexpr int kTrainPerInstance = 5;  // training images per instance
-constexpr int kPersonalBase = 1000;   // instance ids of personal objects (pre-training uses < 1000)
+constexpr int kPersonal = kPersonalPerClass;  // personal instances per coarse class (POD)
+constexpr int kTrainPerInstance = 5;          // training images per instance
 const char* const kSceneKinds[3] = {"alone", "same", "other"};
 
 std::string fine_name(int fine) {
@@ -87,8 +86,10 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
       const auto [w, h] = sc.sizes[g.randint(sc.sizes.size())];
       SceneSpec spec;
       spec.width = w, spec.height = h;
+      spec.world = sc.world;
       spec.objects = {personal(fine)};
-      spec.min_size = 0.3, spec.max_size = 0.6, spec.max_outside = 0.05, spec.occluders_max = 0;
+      spec.min_size = sc.support_min, spec.max_size = sc.support_max, spec.max_outside = 0.05, spec.occluders_max = 0;
+      spec.max_rotation_deg = sc.pod_rotation_deg;
       Scene scene = compose_scene(spec, opt.seed, g);
       if (scene.objects.empty()) {  // could not place it: another layout
         if (attempt > 100) throw DataError("synth: cannot place a training object");
@@ -110,6 +111,7 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
       Generator g(mix_seed(mix_seed(opt.seed, 0x9A1ull), static_cast<uint64_t>(item) * 64 + attempt));
       const auto [w, h] = sc.sizes[g.randint(sc.sizes.size())];
       SceneSpec spec;
+      spec.world = sc.world;
       spec.width = w, spec.height = h;
       spec.objects = {personal(fine)};
       if (kind == 1) {
@@ -123,7 +125,8 @@ void generate_pod(const SynthOptions& opt, const ScaleConfig& sc, const ClassRem
           if (other2 >= c) ++other2;
         for (int c : {other1, other2}) spec.objects.push_back(personal(c * kPersonal + static_cast<int>(g.randint(kPersonal))));
       }
-      spec.min_size = 0.2, spec.max_size = 0.4, spec.max_outside = 0.0, spec.max_covered = 0.3;
+      spec.min_size = sc.val_min, spec.max_size = sc.val_max, spec.max_outside = 0.0, spec.max_covered = 0.3;
+      spec.max_rotation_deg = sc.pod_rotation_deg;
       const Scene scene = compose_scene(spec, opt.seed, g);
       const auto target = std::find_if(scene.objects.begin(), scene.objects.end(),
                                        [&](const PlacedObject& p) { return p.req.fine == fine; });

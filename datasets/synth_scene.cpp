@@ -138,7 +138,7 @@ cv::Rect2d blend(Canvas& c, const Warped& w, int id) {
   return cv::Rect2d(w.roi.x + x0, w.roi.y + y0, x1 - x0 + 1, y1 - y0 + 1);
 }
 
-void draw_poster(Canvas& c, std::vector<PlacedObject>& placed, uint64_t seed, Generator& g) {
+void draw_poster(Canvas& c, std::vector<PlacedObject>& placed, World world, uint64_t seed, Generator& g) {
   const int s = std::min(c.img.cols, c.img.rows);
   const int ph = static_cast<int>(s * g.uniform(0.3, 0.45)), pw = static_cast<int>(ph * g.uniform(0.7, 1.0));
   const int x = static_cast<int>(g.uniform(0, c.img.cols - pw)), y = static_cast<int>(g.uniform(0, c.img.rows - ph));
@@ -148,7 +148,7 @@ void draw_poster(Canvas& c, std::vector<PlacedObject>& placed, uint64_t seed, Ge
   r.cls = static_cast<int>(g.randint(kNumCoarse));
   r.instance = static_cast<int>(g.randint(1000));
   r.display = static_cast<int>(g.randint(synth_classes()[static_cast<size_t>(r.cls)].display_names.size()));
-  const ObjectImage obj = render_object(synth_classes()[static_cast<size_t>(r.cls)], instance_appearance(seed, r.cls, r.instance), true);
+  const ObjectImage obj = render_object(synth_classes()[static_cast<size_t>(r.cls)], appearance_of(world, seed, r.cls, r.instance), true);
   const double scale = (ph * 0.7) / kCanvasH;
   const Warped w = warp_object(obj, scale, 0.0, x + pw / 2.0, y + ph / 2.0, c.img.size());
   if (w.roi.area() <= 0) return;
@@ -169,11 +169,11 @@ Scene compose_scene(const SceneSpec& spec, uint64_t seed, Generator& g) {
   c.owner = cv::Mat(spec.height, spec.width, CV_32S, cv::Scalar(-1));
   draw_background(c.img, spec, g);
   std::vector<PlacedObject> placed;
-  for (int i = 0; i < spec.posters; ++i) draw_poster(c, placed, seed, g);
+  for (int i = 0; i < spec.posters; ++i) draw_poster(c, placed, spec.world, seed, g);
   const double s = std::min(spec.width, spec.height);
   for (const ObjectRequest& r : spec.objects) {
     const SynthClass& cls = synth_classes()[static_cast<size_t>(r.cls)];
-    const ObjectImage obj = render_object(cls, instance_appearance(seed, r.cls, r.instance));
+    const ObjectImage obj = render_object(cls, appearance_of(spec.world, seed, r.cls, r.instance));
     for (int attempt = 0; attempt < 12; ++attempt) {
       const double scale = s * g.uniform(spec.min_size, spec.max_size) / kCanvasH;
       const double deg = cls.shape == Shape::kBall ? g.uniform(0, 360) : g.uniform(-spec.max_rotation_deg, spec.max_rotation_deg);

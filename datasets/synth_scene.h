@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/random.h"
+#include "datasets/synth_world_v2.h"
 
 namespace auxft::datasets::synth {
 
@@ -25,6 +26,7 @@ struct ObjectRequest {
 };
 
 struct SceneSpec {
+  World world = World::kV1;        // which appearance model draws the instances
   int width = 448, height = 336;
   std::vector<ObjectRequest> objects;
   int posters = 0;                 // depictions (each holds one random object)

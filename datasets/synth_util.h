@@ -13,15 +13,22 @@
 
 #include "datasets/remap.h"
 #include "datasets/synth.h"
+#include "datasets/synth_world_v2.h"
 
 namespace auxft::datasets::synth {
 
 struct ScaleConfig {
+  World world = World::kV1;
   int train = 0, validation = 0, test = 0;  // OpenImages-layout images per split
   int instance_pool = 0;                    // pre-training instances per class
   std::vector<std::pair<int, int>> sizes;   // (width, height) choices
+  // Object height / short image side: pre-training, POD support, POD validation scenes.
+  double oi_min = 0.18, oi_max = 0.5, support_min = 0.3, support_max = 0.6, val_min = 0.2, val_max = 0.4;
+  double pod_rotation_deg = 30;  // POD objects' rotation range (+-; balls any)
 };
-ScaleConfig scale_config(const std::string& scale);  // throws on an unknown scale
+// Throws std::invalid_argument on an unknown world or a scale the world lacks
+// (v1: small, full; v2: small, paper).
+ScaleConfig scale_config(const std::string& scale, const std::string& world = "v1");
 
 // Runs f(i) for every i in [0, n) on `threads` threads (each i exactly once),
 // clamped to [1, min(n, util::kMaxThreads)]; fewer if the system refuses one.

@@ -3,7 +3,7 @@
 #include <memory>
 #include <stdexcept>
 
-#include "data/transforms.h"
+#include "oracle/builtin_mirror.h"
 #include "oracle/oracle_cache.h"
 
 namespace auxft::oracle {
@@ -19,10 +19,16 @@ data::OracleFn make_oracle_targets(const std::string& cache_dir, const data::Yol
     if (!cache->contains(s.image))
       throw std::runtime_error("train: oracle cache " + cache_dir + " has no entry for " + s.image + " (split '" + split +
                                "'); run `auxft cache-oracle` on this data first");
-  // The cached target is the un-augmented image's; a mirrored image gets the mirrored map.
-  return [cache](int64_t, const data::Sample& s, bool flipped) {
+  // The cached target is the un-augmented image's: a mirrored image gets the
+  // target of the mirrored image, which only the built-in oracle's is known exactly.
+  const bool mirrors = has_exact_mirror(cache->config().oracle);
+  return [cache, mirrors](int64_t, const data::Sample& s, bool flipped) {
     Tensor t = cache->get(s.image, false, true);
-    return flipped ? data::hflip_target(t) : t;
+    if (!flipped) return t;
+    if (!mirrors)
+      throw std::logic_error("train: " + s.image + " was mirrored, but the cached " + cache->config().oracle.name +
+                             " targets of " + cache->dir() + " have no exact mirror (the flip must be off)");
+    return builtin_mirror().mirror(t);
   };
 }
 

@@ -12,8 +12,9 @@
 //                  224x224 with nearest (torch's default),
 //                  mean of its patch tokens
 // With pool mean_std the dims double (not for the oracles, which always mean-pool).
-// The oracle variants take their boxes from the same detector (the
-// reference uses its base detector). Runs under no-grad, eval mode.
+// The oracle variants take their boxes from the detector they are given:
+// `auxft eval fewshot --base-model` gives them (and last, concat) the base
+// detector, as the reference (auxft.md §8.6). Runs under no-grad, eval mode.
 #pragma once
 
 #include <cstdint>

@@ -1,6 +1,7 @@
-// What the trainer consumes: batches of letterboxed images with their boxes
-// and (when distilling) the cached oracle targets, transformed consistently
-// (a flipped image comes with a flipped target).
+// What the trainer consumes: batches of letterboxed, augmented images with
+// their boxes and, when the teacher is cached, the oracle targets of the
+// images as served (a mirrored image comes with the mirrored image's target).
+// Online targets are not in the batch: TrainingModel computes them.
 #pragma once
 
 #include <cstdint>
@@ -15,7 +16,7 @@ namespace auxft::train {
 struct TrainBatch {
   Tensor images;                    // [B, 3, S, S] float32 RGB in [0, 1]
   std::vector<TargetBox> targets;   // normalised to the S x S input
-  Tensor oracle;                    // [B, C, h, w] float32, or undefined
+  Tensor oracle;                    // [B, C, h, w] float32 (cached teacher), or undefined
   std::vector<std::string> paths;   // source image of each row
 };
 
@@ -38,8 +39,9 @@ namespace auxft::train {
 
 struct TrainOptions;
 // The training (augment = opt.augment, shuffled) or validation (no
-// augmentation, fixed order) source for a data.yaml split, with oracle
-// targets from opt.oracle_cache when opt.distill. Throws naming the file on
+// augmentation, fixed order) source for a data.yaml split, augmented as
+// plan_teacher(opt) says (train/teacher_policy.h; the training source prints
+// its line), with oracle targets from opt.oracle_cache in cached mode. Throws naming the file on
 // a missing split, a stale or missing cache entry, or an image/cache size mismatch.
 std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training);
 

@@ -1,6 +1,8 @@
 // make_batch_source: the trainer's view of a data.yaml split through the
-// multithreaded DataLoader (data/loader.h), with oracle targets read from
-// the oracle feature cache.
+// multithreaded DataLoader (data/loader.h), augmented as the teacher allows
+// (train/teacher_policy.h), with oracle targets read from the oracle feature
+// cache in cached mode (online targets are computed by TrainingModel).
+#include <cstdio>
 #include <memory>
 #include <stdexcept>
 
@@ -8,6 +10,7 @@
 #include "data/yolo_dataset.h"
 #include "train/batch_source.h"
 #include "oracle/oracle_targets.h"
+#include "train/teacher_policy.h"
 #include "train/trainer.h"
 #include "util/threads.h"
 
@@ -56,12 +59,16 @@ std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const st
   lo.imgsz = static_cast<int>(opt.imgsz);
   lo.batch_size = static_cast<int>(opt.batch);
   lo.shuffle = training;
-  lo.drop_last = false;
+  lo.drop_last = training && opt.drop_last;  // the reference drops the last partial training batch
   lo.seed = opt.seed;
   lo.workers = util::checked_thread_count(opt.workers, "train: workers");  // not a silent narrowing
-  lo.augment.enabled = training && opt.augment;
+  const TeacherPlan plan = plan_teacher(opt);
+  if (training) {
+    lo.augment = plan.augment;
+    std::fprintf(stderr, "train: %s\n", plan.line.c_str());
+  }
   data::OracleFn oracle;
-  if (opt.distill) oracle = oracle::make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);
+  if (plan.mode == TeacherMode::cached) oracle = oracle::make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);
   auto src = std::make_unique<LoaderSource>(ds, lo, oracle);
   if (training) src->cap_ = opt.max_batches;
   return src;

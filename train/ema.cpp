@@ -50,6 +50,12 @@ bool contains_any(const std::string& name, const std::vector<std::string>& parts
   return false;
 }
 
+std::vector<bool> fixed_flags(const NamedTensors& live, const std::set<std::string>& fixed) {
+  std::vector<bool> flags;
+  for (const auto& [k, t] : live) flags.push_back(fixed.count(k) > 0);
+  return flags;
+}
+
 }  // namespace
 
 Ema::~Ema() = default;
@@ -64,8 +70,9 @@ void Ema::restore_shadow(const NamedTensors& saved, const std::string& file) {
   for (size_t i = 0; i < mine.size(); ++i) mine[i].second.copy_(saved[i].second);
 }
 
-BlendEma::BlendEma(const NamedTensors& live, double keep, int every, std::vector<std::string> free)
-    : shadow_(flat_copy(live)), keep_(keep), every_(every) {
+BlendEma::BlendEma(const NamedTensors& live, double keep, int every, std::vector<std::string> free,
+                   const std::set<std::string>& fixed)
+    : shadow_(flat_copy(live)), is_fixed_(fixed_flags(live, fixed)), keep_(keep), every_(every) {
   for (const auto& [k, t] : live) is_free_.push_back(contains_any(k, free));
 }
 
@@ -73,6 +80,7 @@ void BlendEma::update(const NamedTensors& live, int64_t step) {
   if (every_ <= 0 || step % every_ != 0) return;
   check_same(shadow_, live);
   for (size_t i = 0; i < live.size(); ++i) {
+    if (is_fixed_[i]) continue;
     Tensor& s = shadow_[i].second;
     const Tensor& x = live[i].second;
     if (is_free_[i] || x.dtype() == DType::i64) s.copy_(x);
@@ -83,8 +91,8 @@ void BlendEma::update(const NamedTensors& live, int64_t step) {
   }
 }
 
-ModelEma::ModelEma(const NamedTensors& live, double decay, double tau)
-    : shadow_(flat_copy(live)), decay_(decay), tau_(tau) {}
+ModelEma::ModelEma(const NamedTensors& live, double decay, double tau, const std::set<std::string>& fixed)
+    : shadow_(flat_copy(live)), is_fixed_(fixed_flags(live, fixed)), decay_(decay), tau_(tau) {}
 
 double ModelEma::current_decay() const { return decay_ * (1.0 - std::exp(-static_cast<double>(updates_) / tau_)); }
 
@@ -95,14 +103,18 @@ void ModelEma::update(const NamedTensors& live) {
   ++updates_;
   const double d = current_decay();
   for (size_t i = 0; i < live.size(); ++i) {
+    if (is_fixed_[i]) continue;
     if (live[i].second.dtype() == DType::i64) shadow_[i].second.copy_(live[i].second);
     else blend(shadow_[i].second, live[i].second, d);
   }
 }
 
-std::unique_ptr<Ema> make_ema(const std::string& kind, const NamedTensors& live) {
-  if (kind == "blend") return std::make_unique<BlendEma>(live);
-  if (kind == "model") return std::make_unique<ModelEma>(live);
+std::unique_ptr<Ema> make_ema(const std::string& kind, const NamedTensors& live, const EmaScope& scope) {
+  if (kind == "blend")
+    return std::make_unique<BlendEma>(live, 0.6, 10,
+                                      scope.blend_all ? std::vector<std::string>{} : BlendEma::pretraining_free(),
+                                      scope.fixed);
+  if (kind == "model") return std::make_unique<ModelEma>(live, 0.9999, 2000.0, scope.fixed);
   if (kind == "none") return std::make_unique<NoEma>();
   throw std::invalid_argument("ema: unknown kind '" + kind + "' (expected blend, model or none)");
 }

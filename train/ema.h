@@ -21,6 +21,12 @@
 //
 // NoEma keeps nothing: its shadow is empty, so nothing is saved or checked.
 //
+// `fixed` names the tensors a run never changes (--train-only: the frozen
+// parameters, and the buffers of a detector kept in eval mode). BlendEma and
+// ModelEma leave them alone: their shadow stays equal to the live tensor, so
+// the blend would be the identity but for float rounding (0.6 x + 0.4 x is
+// not always x), which would move weights that must stay bit for bit.
+//
 // The shadow tensors are views into one flat allocation (one per Ema), in the
 // order of the live list; i64 tensors (e.g. BN's num_batches_tracked) are
 // copied, never averaged.
@@ -28,6 +34,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -66,8 +73,12 @@ class Ema {
 
 class BlendEma : public Ema {
  public:
+  // The reference pre-training's free tensors: the class branch and the Translator.
+  static std::vector<std::string> pretraining_free() {
+    return {nn::ckpt::kClassBranchPrefix, nn::ckpt::kTranslatorPrefix, "translator"};
+  }
   BlendEma(const NamedTensors& live, double keep = 0.6, int every = 10,
-           std::vector<std::string> free = {nn::ckpt::kClassBranchPrefix, nn::ckpt::kTranslatorPrefix, "translator"});
+           std::vector<std::string> free = pretraining_free(), const std::set<std::string>& fixed = {});
   void update(const NamedTensors& live, int64_t step) override;
   const NamedTensors& shadow() const override { return shadow_; }
   NamedTensors& shadow() override { return shadow_; }
@@ -76,13 +87,15 @@ class BlendEma : public Ema {
  private:
   NamedTensors shadow_;
   std::vector<bool> is_free_;  // per tensor: copied, not blended
+  std::vector<bool> is_fixed_;  // per tensor: never touched
   double keep_;
   int every_;
 };
 
 class ModelEma : public Ema {
  public:
-  explicit ModelEma(const NamedTensors& live, double decay = 0.9999, double tau = 2000.0);
+  explicit ModelEma(const NamedTensors& live, double decay = 0.9999, double tau = 2000.0,
+                    const std::set<std::string>& fixed = {});
   void update(const NamedTensors& live, int64_t step) override;  // `step` is not used: one update per call
   void update(const NamedTensors& live);
   double current_decay() const;
@@ -95,6 +108,7 @@ class ModelEma : public Ema {
 
  private:
   NamedTensors shadow_;
+  std::vector<bool> is_fixed_;
   double decay_, tau_;
   int64_t updates_ = 0;
 };
@@ -111,9 +125,15 @@ class NoEma : public Ema {
   NamedTensors shadow_;  // always empty
 };
 
+// What a run's EMA covers (--train-only head and translator; the defaults: pre-training).
+struct EmaScope {
+  std::set<std::string> fixed;  // the tensors the run never changes (see above)
+  bool blend_all = false;       // BlendEma: no free tensors (the reference's fine-tune blends cv3 too)
+};
+
 // kind: "blend" | "model" | "none" (the --ema choices); the defaults above.
 // Throws std::invalid_argument naming an unknown kind.
-std::unique_ptr<Ema> make_ema(const std::string& kind, const NamedTensors& live);
+std::unique_ptr<Ema> make_ema(const std::string& kind, const NamedTensors& live, const EmaScope& scope = {});
 
 // While alive, the live tensors hold the shadow's values when
 // ema.evaluates_shadow() (and are untouched otherwise); the destructor puts

@@ -26,6 +26,8 @@
 #include "train/plot.h"
 #include "train/results_csv.h"
 #include "train/schedule.h"
+#include "train/teacher_policy.h"
+#include "train/trainable_subset.h"
 #include "train/trainer.h"
 #include "train/training_model.h"
 #include "util/atomic_file.h"
@@ -62,6 +64,7 @@ class Run {
   void build_model();
   nn::CheckpointMeta model_metadata(int64_t epoch) const;
   fs::path weights_file(const char* name) const { return dir_ / "weights" / name; }
+  nn::NamedTensors model_file_tensors() const;
   void write_model_file(const fs::path& path, int64_t epoch);
   TrainingState make_state(int64_t epoch) const;
   void save_checkpoint(int64_t epoch, bool improved);
@@ -87,6 +90,8 @@ class Run {
   fs::path dir_;
   data::DataYaml yaml_;
   TrainingModel model_;
+  TrainOnly train_only_ = TrainOnly::all;
+  CarriedParts carried_;        // head: the Translator/ColMap of --weights, written unchanged
   std::unique_ptr<Optimizer> optim_;
   std::vector<Tensor> params_;  // the optimizer's, in group order
   WarmupCosine sched_;

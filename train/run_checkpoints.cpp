@@ -16,7 +16,12 @@ void Run::build_model() {
   yo.nc = static_cast<int64_t>(yaml_.names.size());
   yo.seed = opt_.seed;
   model_.yolo = std::make_shared<nn::YoloV8>(yo);
-  if (!opt_.weights.empty()) {
+  train_only_ = train_only_of(opt_);
+  if (train_only_ != TrainOnly::all) {
+    carried_ = load_whole_detector(opt_.weights, train_only_, *model_.yolo);
+    std::fprintf(stderr, "train: initialised from %s: the whole detector, class branch included\n",
+                 opt_.weights.c_str());
+  } else if (!opt_.weights.empty()) {
     // Every tensor but the class branch (its width depends on nc), as the reference.
     const nn::Checkpoint f = nn::Checkpoint::load(opt_.weights);
     nn::NamedTensors keep;
@@ -34,7 +39,10 @@ void Run::build_model() {
     tc.in_channels = {ch[0], ch[1], ch[2]};
     model_.translator = std::make_shared<nn::Translator>(tc, &gen);
     if (opt_.colmap) model_.colmap = std::make_shared<nn::ColMap>(tc.oracle_dim, &gen);
+    model_.teacher = make_online_teacher(opt_);  // null with --oracle-cache (train/teacher_policy.h)
+    model_.on_targets = hooks_.on_oracle_targets;
   }
+  freeze_untrained(train_only_, model_);
 }
 
 nn::CheckpointMeta Run::model_metadata(int64_t epoch) const {
@@ -48,13 +56,35 @@ nn::CheckpointMeta Run::model_metadata(int64_t epoch) const {
   m.translator = opt_.distill ? opt_.translator : "none";
   m.resample = nn::parse_resample_rule(opt_.resample);
   m.oracle.cache = opt_.oracle_cache;
+  if (train_only_ == TrainOnly::head) {  // the carried Translator's description, as --weights had it
+    m.translator = carried_.translator;
+    m.resample = carried_.resample;
+    m.oracle.cache = carried_.oracle_cache;
+  }
   m.source = "auxft train " + opt_.data;
   m.epoch = epoch;
   return m;
 }
 
+// What last/best.safetensors hold: the model, with --ema model the EMA shadow
+// in place of the detector's live tensors (as ultralytics saves its EMA; the
+// shadow is also what validation measured), and the carried tensors.
+nn::NamedTensors Run::model_file_tensors() const {
+  nn::NamedTensors tensors = model_.state_dict();  // the detector's first, in the shadow's order
+  if (ema_ && ema_->evaluates_shadow()) {
+    const NamedTensors& shadow = ema_->shadow();
+    for (size_t i = 0; i < shadow.size(); ++i) {
+      if (tensors.at(i).first != shadow[i].first)
+        throw std::logic_error("train: EMA entry '" + shadow[i].first + "' where '" + tensors[i].first + "' is");
+      tensors[i].second = shadow[i].second;
+    }
+  }
+  for (const auto& kv : carried_.tensors) tensors.push_back(kv);
+  return tensors;
+}
+
 void Run::write_model_file(const fs::path& path, int64_t epoch) {
-  nn::Checkpoint{model_metadata(epoch), model_.state_dict()}.save(path.string());
+  nn::Checkpoint{model_metadata(epoch), model_file_tensors()}.save(path.string());
 }
 
 TrainingState Run::make_state(int64_t epoch) const {
@@ -106,7 +136,7 @@ std::string Run::kept_checkpoint() const {
 // go to last.safetensors for inspection, with no state (nothing to resume).
 std::string Run::save_on_nan_stop() {
   if (saved_epoch_ > 0) return kept_checkpoint();
-  const std::string bad = first_non_finite(model_.state_dict());
+  const std::string bad = first_non_finite(model_file_tensors());
   if (!bad.empty()) return "nothing saved ('" + bad + "' holds NaN or Inf, no epoch completed)";
   const fs::path last = weights_file("last.safetensors");
   write_model_file(last, 0);

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "nn/translator.h"
+#include "oracle/oracle.h"
 #include "util/atomic_file.h"
 
 namespace auxft::train {
@@ -49,6 +50,9 @@ std::vector<std::string> translator_variant_names() {
 std::vector<std::string> resample_rule_names() {
   return {nn::to_string(nn::ResampleRule::reference), nn::to_string(nn::ResampleRule::paper)};
 }
+
+// --oracle's choices: every oracle make_oracle builds (a cache may hold any of them).
+std::vector<std::string> oracle_choice_names() { return oracle::oracle_names(); }
 
 std::vector<TrainOptionInfo> make_table() {
   return {

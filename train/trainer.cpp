@@ -217,7 +217,7 @@ void Run::roll_back_failed_step() {
 }
 
 void Run::train_epoch(int64_t epoch, EpochSummary& s) {
-  model_.train(true);
+  set_training_mode(train_only_, model_);
   train_src_->start_epoch(epoch);
   const int64_t nb = train_src_->batches_per_epoch();
   char label[64];
@@ -245,7 +245,7 @@ void Run::validate(EpochSummary& s) {
   nn::NmsOptions nms;
   nms.conf = 0.001f;
   nms.iou = static_cast<float>(opt_.val_iou);
-  nms.multi_label = true;
+  nms.multi_label = opt_.val_multi_label;  // the reference: one label per box
   TrainBatch b;
   Progress bar("val", val_src_->batches_per_epoch());
   int64_t done = 0;
@@ -283,21 +283,27 @@ void Run::validate(EpochSummary& s) {
 TrainResult Run::go() {
   if (opt_.resume) opt_ = resume_options(opt_);
   check_options(opt_);
+  check_train_only(opt_);
   yaml_ = data::DataYaml::load(opt_.data);
   if (yaml_.names.empty()) throw std::runtime_error(opt_.data + ": no class names");
-  if (opt_.distill && opt_.oracle_cache.empty())
-    throw std::runtime_error("train: distillation needs --oracle-cache (or pass --no-distill)");
+  resolve_teacher_options(opt_);  // online or cached teacher; --oracle from the cache (train/teacher_policy.h)
   dir_ = opt_.resume ? fs::path(opt_.out) : util::increment_run_dir(opt_.out, opt_.exist_ok);
   opt_.out = dir_.string();
   fs::create_directories(dir_ / "weights");
   remove_stale_temp_files();
   build_model();
   train_src_ = make_batch_source(opt_, "train", true);
+  if (train_src_->batches_per_epoch() == 0)
+    throw std::runtime_error(opt_.data + ": split 'train' has " + std::to_string(train_src_->images()) +
+                             " images, fewer than --batch " + std::to_string(opt_.batch) +
+                             ": the reference's drop_last leaves no training batch (use a smaller --batch or "
+                             "--no-drop-last)");
   val_src_ = make_batch_source(opt_, yaml_.has_split("val") ? "val" : "train", false);
   optim_ = make_optimizer(opt_.optimizer, make_groups(model_, opt_));
   params_ = all_params(*optim_);
   sched_ = WarmupCosine{opt_.warmup_iters, opt_.epochs * train_src_->batches_per_epoch(), 1e-6};
-  ema_ = make_ema(opt_.ema, model_.yolo->state_dict());
+  ema_ = make_ema(opt_.ema, model_.yolo->state_dict(), ema_scope(train_only_, model_));
+  if (train_only_ != TrainOnly::all) std::fprintf(stderr, "%s\n", describe(train_only_, model_).c_str());
 
   ResultsCsv csv(dir_ / "results.csv", results_columns());
   if (opt_.resume) {

@@ -4,9 +4,11 @@
 //
 // Per iteration: the model's loss (train/training_model.h: detection, as the
 // reference yo / B, + distillation sum_i [MSE + L1](R_i, O) + optional ColMap),
-// then backward, gradient clipping (max norm 10), Adam(0.937, 0.999) with
+// then backward, optional gradient clipping (--grad-clip; off, as the
+// reference), Adam(0.937, 0.999) with
 // warmup + cosine lr and weight decay scaled with lr, and the reference's
 // 0.6/0.4 blend EMA every 10 steps (or ultralytics' ModelEMA, or none).
+// --train-only head|translator trains a subset (train/trainable_subset.h).
 // Resume continues bit for bit from the last completed epoch with the run's
 // own options (args.yaml); a NaN or Inf loss (or non-finite weights) stops
 // training and keeps the last good checkpoint: nothing non-finite is ever
@@ -57,6 +59,9 @@ struct TrainHooks {
   std::function<void(int64_t epoch, int64_t iter, const std::vector<Tensor>& params)> on_batch_end;
   // After each validation batch (batch: 1-based), while the validated weights are in the model.
   std::function<void(int64_t batch)> on_val_batch_end;
+  // With each batch's images and the oracle targets its distillation loss used
+  // (online or cached; training: false in validation).
+  std::function<void(const Tensor& images, const Tensor& targets, bool training)> on_oracle_targets;
 };
 
 // Runs the whole training. Throws std::invalid_argument on a bad option

@@ -2,6 +2,7 @@
 
 #include <stdexcept>
 
+#include "core/autograd/grad_mode.h"
 #include "core/ops/ops.h"
 #include "nn/checkpoint_keys.h"
 #include "train/distillation_loss.h"
@@ -32,6 +33,16 @@ DetectionLossConfig TrainingModel::detection_loss_config() const {
   return cfg;
 }
 
+Tensor TrainingModel::oracle_targets(const TrainBatch& b, bool training) {
+  Tensor O = b.oracle;
+  if (teacher) {  // the teacher sees exactly the detector's input (auxft.md 2.8)
+    NoGradGuard no_grad;
+    O = teacher->compute(b.images);
+  }
+  if (O.defined() && on_targets) on_targets(b.images, O, training);
+  return O;
+}
+
 ModelLoss TrainingModel::loss(const TrainBatch& b) {
   nn::YoloV8Output out = yolo->forward(b.images);
   DetectionLossResult det = detection_loss(out.maps, b.targets, detection_loss_config());
@@ -40,9 +51,11 @@ ModelLoss TrainingModel::loss(const TrainBatch& b) {
   loss.total = det.total * (1.0 / B);  // the reference back-propagates yo / batch_per_gpu
   double distill = 0;
   if (translator) {
-    if (!b.oracle.defined()) throw std::runtime_error("train: distillation needs oracle targets (--oracle-cache)");
-    Tensor d = distillation_loss(translate(*translator, out.feats, b.oracle), b.oracle);
-    if (colmap) d = add(d, nn::reconstruction_loss(colmap->reconstruct(b.oracle), b.oracle));
+    const Tensor O = oracle_targets(b, true);
+    if (!O.defined())
+      throw std::runtime_error("train: distillation needs oracle targets (an online teacher or --oracle-cache)");
+    Tensor d = distillation_loss(translate(*translator, out.feats, O), O);
+    if (colmap) d = add(d, nn::reconstruction_loss(colmap->reconstruct(O), O));
     distill = d.item();
     loss.total = add(loss.total, d);
   }
@@ -55,10 +68,11 @@ ModelEvaluation TrainingModel::evaluate(const TrainBatch& b) {
   DetectionLossResult det = detection_loss(out.maps, b.targets, detection_loss_config());
   ModelEvaluation ev;
   ev.losses = {{"box", det.box}, {"cls", det.cls}, {"dfl", det.dfl}};
-  if (translator && b.oracle.defined()) {
-    const std::vector<Tensor> R = translate(*translator, out.feats, b.oracle);
-    ev.losses.emplace_back("distill", distillation_loss(R, b.oracle).item());
-    ev.metrics.emplace_back("cos_sim", mean_cosine_similarity(R[0], b.oracle));
+  const Tensor O = translator ? oracle_targets(b, false) : Tensor();
+  if (O.defined()) {
+    const std::vector<Tensor> R = translate(*translator, out.feats, O);
+    ev.losses.emplace_back("distill", distillation_loss(R, O).item());
+    ev.metrics.emplace_back("cos_sim", mean_cosine_similarity(R[0], O));
   }
   ev.predictions = out.y;
   return ev;

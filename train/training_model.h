@@ -6,6 +6,7 @@
 // State-dict names do not collide ("model.*", "fmap*", "colmap.*").
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -15,6 +16,7 @@
 #include "nn/module.h"
 #include "nn/translator.h"
 #include "nn/yolo/yolov8.h"
+#include "oracle/oracle.h"
 #include "train/batch_source.h"
 #include "train/detection_loss.h"
 
@@ -45,6 +47,13 @@ struct TrainingModel {
   std::shared_ptr<nn::YoloV8> yolo;
   std::shared_ptr<nn::Translator> translator;  // null without distillation
   std::shared_ptr<nn::ColMap> colmap;          // null unless --colmap
+  // The online teacher (train/teacher_policy.h): run on every batch's images,
+  // the augmented canvas the detector sees, instead of reading b.oracle.
+  // Null with a cached teacher or without distillation.
+  std::shared_ptr<oracle::Oracle> teacher;
+  // Called with each batch's images and the oracle targets its loss used
+  // (training: true from loss(), false from evaluate()); for tests.
+  std::function<void(const Tensor& images, const Tensor& targets, bool training)> on_targets;
 
   // The logged loss items, in this order: the detection losses "box", "cls",
   // "dfl" (gains applied) and the distillation loss "distill" (0 without a
@@ -57,16 +66,21 @@ struct TrainingModel {
   //   total = (7.5 box + 0.5 cls + 1.5 dfl)      (the reference's yo / batch)
   //         + distillation_loss(R, O)            (with a Translator)
   //         + [MSE + L1](ColMap(O), O)           (with a ColMap; logged in "distill")
-  // Throws std::runtime_error when distilling without oracle targets.
+  // O is teacher->compute(b.images) (float32, no gradients) with an online
+  // teacher, else b.oracle. Throws std::runtime_error when distilling without either.
   ModelLoss loss(const TrainBatch& b);
   // Forward in the current mode (validation: eval mode, no gradients), the
-  // detection losses, and with oracle targets the distillation loss (without
-  // the ColMap term) and cos_sim.
+  // detection losses, and with oracle targets (online or cached, as loss())
+  // the distillation loss (without the ColMap term) and cos_sim.
   ModelEvaluation evaluate(const TrainBatch& b);
 
   nn::NamedTensors state_dict() const;
   void train(bool on);
   DetectionLossConfig detection_loss_config() const;  // the default gains, the detector's nc
+
+ private:
+  // The batch's oracle targets (see loss()); undefined when there are none.
+  Tensor oracle_targets(const TrainBatch& b, bool training);
 };
 
 }  // namespace auxft::train

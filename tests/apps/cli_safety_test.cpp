@@ -155,7 +155,7 @@ TEST(CliEval, QueryGtBoxesAddsTheColumnOnlyWhenGiven) {
   ASSERT_EQ(synth.code, 0) << synth.output;
   const std::vector<std::string> base{"eval",      "fewshot", "--model", weights.string(), "--root",
                                       (dir / "synth").string(), "--features", "last", "--episodes", "2",
-                                      "--imgsz",   "64",      "--quiet", "--threads", "2"};
+                                      "--imgsz",   "64",      "--quiet", "--threads", "2", "--single-model"};
   for (bool flag : {false, true}) {
     SCOPED_TRACE(flag ? "--query-gt-boxes" : "default");
     std::vector<std::string> args = base;

@@ -18,6 +18,7 @@
 #include "personalize/episodic.h"
 #include "personalize/gt_box_accuracy.h"
 #include "personalize/image_input.h"
+#include "personalize/upper_limit.h"
 #include "train/checkpoint.h"
 #include "tests/support/temp_dirs.h"
 
@@ -237,6 +238,41 @@ TEST(Episodic, QueryGtBoxesOnTheSupportImagesAreAllCorrect) {
   EXPECT_DOUBLE_EQ(gt.map50_95.mean, plain.map50_95.mean);
   EXPECT_DOUBLE_EQ(gt.accuracy.mean, plain.accuracy.mean);
   EXPECT_EQ(gt.episodes[0].detections, plain.episodes[0].detections);
+}
+
+// The upper limit over the whole query folder: one pass per query image, the
+// same numbers from any plain feature kind's cache (only the detections count),
+// and equal to scoring the cached images one by one.
+TEST(Episodic, UpperLimitScoresEveryQueryImageOnce) {
+  const auto m = load_detector(fixture().model);
+  const EvalSet set = open_pod(1);
+  FeatureOptions fo;
+  fo.kind = FeatureKind::last;
+  FeatureExtractor fx(*m, fo);
+  FeatureCache cache(fx, 64, query_nms_options());
+  const EpisodicSummary s = upper_limit(set, cache);
+  ASSERT_EQ(s.episodes.size(), 1u);
+  const auto& query = set.query_set()->samples();
+  EXPECT_EQ(s.episodes[0].query_images, static_cast<int64_t>(query.size()));
+  EXPECT_EQ(cache.computed(), static_cast<int64_t>(query.size()));
+  EpisodeMetrics by_hand;
+  int64_t dets = 0;
+  for (const auto& q : query) {
+    add_upper_limit_image(cache.get(q, false), set.meta().idmap_vector(), set.meta().file, by_hand);
+    dets += static_cast<int64_t>(cache.get(q, false).dets.size());
+  }
+  EXPECT_GT(dets, 0);
+  EXPECT_EQ(s.episodes[0].detections, dets);
+  EXPECT_DOUBLE_EQ(s.map50_95.mean, by_hand.compute().map50_95);
+  EXPECT_DOUBLE_EQ(s.accuracy.mean, by_hand.accuracy());
+  EXPECT_DOUBLE_EQ(s.map50_95.std, 0.0);
+  fo.kind = FeatureKind::concat;
+  FeatureExtractor fx2(*m, fo);
+  FeatureCache cache2(fx2, 64, query_nms_options());
+  const EpisodicSummary s2 = upper_limit(set, cache2);
+  EXPECT_DOUBLE_EQ(s2.map50_95.mean, s.map50_95.mean);
+  EXPECT_DOUBLE_EQ(s2.map50.mean, s.map50.mean);
+  EXPECT_DOUBLE_EQ(s2.accuracy.mean, s.accuracy.mean);
 }
 
 TEST(Episodic, CanvasOriginalRoundTrip) {

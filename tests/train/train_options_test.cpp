@@ -16,9 +16,10 @@ TEST(TrainOptionsTable, DefaultArgsYamlIsUltralyticsOrdered) {
             "task: detect\nmode: train\ndata: \"\"\noracle_cache: \"\"\nweights: \"\"\nmodel: yolov8n\n"
             "translator: 3x3\nresample: reference\ndistill: true\ncolmap: false\nimgsz: 672\nepochs: 50\n"
             "batch: 16\nworkers: 2\noptimizer: adam\nlr0: 0.001\nweight_decay: 0.0001\n"
-            "decay_norm_and_bias: false\nwarmup_iters: 1000\nema: blend\ngrad_clip: 10\n"
-            "val_iou: 0.69999999999999996\nseed: 42\naugment: true\nval_period: 1\nmax_batches: 0\n"
-            "save_dir: runs/train/exp\n");
+            "decay_norm_and_bias: false\nwarmup_iters: 1000\nema: blend\ngrad_clip: 0\n"
+            "val_iou: 0.59999999999999998\nseed: 42\naugment: true\nval_period: 1\nmax_batches: 0\n"
+            "save_dir: runs/train/exp\noracle: builtin\noracle_weights: \"\"\noracle_online: false\nmosaic: 1\n"
+            "val_multi_label: false\ndrop_last: true\ntrain_only: all\n");
 }
 
 TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
@@ -31,8 +32,8 @@ TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
       EXPECT_TRUE(order.insert(info.yaml_order).second) << info.yaml;
     }
   }
-  EXPECT_EQ(cli.size(), 27u);
-  EXPECT_EQ(yaml.size(), 25u);
+  EXPECT_EQ(cli.size(), 34u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
+  EXPECT_EQ(yaml.size(), 32u);  //   no-drop-last, train-only
 }
 
 std::string invalid_argument_of(const TrainOptions& o) {

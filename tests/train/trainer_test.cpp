@@ -35,6 +35,11 @@ TEST(Trainer, overfits_eight_images_and_distills) {
   o.lr = 2e-3;
   o.ema = "none";
   o.augment = false;
+  // The defaults this was measured with before the reference's became ours
+  // (measured with the reference's: mAP50 0.889 at 60 epochs).
+  o.grad_clip = 10;
+  o.val_iou = 0.7;
+  o.val_multi_label = true;
   TrainResult r = train(o);
   const EpochSummary& last = r.epochs.back();
   const double val_cos = EpochSummary::value(last.val_metrics, "cos_sim");
