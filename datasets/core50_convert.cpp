@@ -287,7 +287,7 @@ std::string format_report(const Core50ConvertReport& r) {
          " with a box outside the image, e.g.:\n";
     for (const auto& e : r.skipped_examples) s += "  " + e + "\n";
   }
-  s += "evaluate with: auxft eval fewshot --dataset core50 --root " + r.out + " --support 1|5 ...\n";
+  s += "evaluate with: auxft eval fewshot --dataset core50 --root " + r.out + " --shots 1,5 --model M --base-model B ...\n";
   return s;
 }
 

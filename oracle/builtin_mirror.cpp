@@ -11,9 +11,10 @@
 namespace auxft::oracle {
 namespace {
 
-// The orientation histogram in the built-in oracle's 39 local descriptors
-// (oracle/oracle_builtin.cpp: kOri, kOriBins); the context copy follows at +39.
-constexpr int kOrientationFirst = 21, kOrientationBins = 8;
+// The orientation histograms (fine and coarse scale) in the built-in oracle's
+// local descriptors; the context copies follow at + kLocal.
+constexpr int kOrientationFirst[2] = {BuiltinOracle::kOriFirst, BuiltinOracle::kOri2First};
+constexpr int kOrientationBins = BuiltinOracle::kOriBins;
 
 // X (n x m) = G^-1 B for a symmetric positive definite G (n x n), by Cholesky.
 std::vector<double> solve_spd(std::vector<double> G, std::vector<double> B, int n, int m) {
@@ -48,10 +49,11 @@ std::vector<double> solve_spd(std::vector<double> G, std::vector<double> B, int 
 std::vector<int> builtin_mirror_permutation() {
   std::vector<int> perm(BuiltinOracle::kRaw);
   for (int i = 0; i < BuiltinOracle::kRaw; ++i) perm[i] = i;
-  for (int copy = 0; copy < 2; ++copy) {  // local, then context
-    const int first = copy * BuiltinOracle::kLocal + kOrientationFirst;
-    for (int k = 0; k < kOrientationBins; ++k) perm[first + k] = first + kOrientationBins - 1 - k;
-  }
+  for (int copy = 0; copy < 2; ++copy)  // local, then context
+    for (int hist : kOrientationFirst) {
+      const int first = copy * static_cast<int>(BuiltinOracle::kLocal) + hist;
+      for (int k = 0; k < kOrientationBins; ++k) perm[first + k] = first + kOrientationBins - 1 - k;
+    }
   return perm;
 }
 

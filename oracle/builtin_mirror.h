@@ -4,12 +4,13 @@
 //
 // Mirroring the image maps cell (r, c) to (r, w-1-c) and leaves every
 // built-in descriptor of the cell unchanged except the unsigned gradient
-// orientation: an angle phi becomes pi - phi, so the soft-binned orientation
-// bin k (centre (k + 0.5) pi/8) becomes bin 7-k, in the local and in the
-// context copy. A target is T = P f with P (384 x 78) of full column rank, so
+// orientations: an angle phi becomes pi - phi, so the soft-binned orientation
+// bin k (centre (k + 0.5) pi/8) becomes bin 7-k, in both histograms (two
+// scales), local and context copy. A target is T = P f with P (384 x 106) of
+// full column rank, so
 // f = P^+ T and the target of the mirrored image is
 //   mirror(T) = P Pi P^+ hflip(T) = hflip(T) + P_S (P^+_{pi(S)} - P^+_S) hflip(T),
-// S the 16 orientation descriptors: a rank-16 correction of the flipped map,
+// S the 32 orientation descriptors: a rank-32 correction of the flipped map,
 // computed in double.
 #pragma once
 
@@ -20,12 +21,12 @@
 
 namespace auxft::oracle {
 
-// The descriptors of a mirrored cell: mirrored f[i] = f[perm[i]] (78 entries).
+// The descriptors of a mirrored cell: mirrored f[i] = f[perm[i]] (106 entries).
 std::vector<int> builtin_mirror_permutation();
 
 class BuiltinMirror {
  public:
-  // projection: the built-in oracle's P, (384 x 78) row-major. perm: the
+  // projection: the built-in oracle's P, (384 x 106) row-major. perm: the
   // descriptor permutation (a test passes a wrong one to see it fail).
   explicit BuiltinMirror(const std::vector<float>& projection, const std::vector<int>& perm = builtin_mirror_permutation());
   // target [C, h, w] or [B, C, h, w] (C = 384, any float dtype) -> the target

@@ -32,7 +32,7 @@ struct OracleInfo {
   int64_t channels = 0;
   int64_t patch = 0;
   std::string normalisation;  // "imagenet": (x - mean)/std; "unit": x as given (x/255)
-  std::string output;         // which features: "x_prenorm_patchtokens", "x_norm_patchtokens", "builtin-v1"
+  std::string output;         // which features: "x_prenorm_patchtokens", "x_norm_patchtokens", "builtin-v2"
 };
 
 class Oracle {

@@ -49,26 +49,39 @@ std::vector<int> identity_permutation() {
   return p;
 }
 
+constexpr int kL = static_cast<int>(BuiltinOracle::kLocal);
+constexpr int kOri1 = BuiltinOracle::kOriFirst, kOri2 = BuiltinOracle::kOri2First;
+
 // Orientation bin k -> 8-k (mod 8) instead of 7-k: off by one bin.
 std::vector<int> off_by_one_permutation() {
   std::vector<int> p = identity_permutation();
-  for (int first : {21, 21 + 39})
+  for (int first : {kOri1, kOri2, kOri1 + kL, kOri2 + kL})
     for (int k = 0; k < 8; ++k) p[first + k] = first + (8 - k) % 8;
+  return p;
+}
+
+// Only the fine-scale histogram mirrored: the coarse one is left as it is.
+std::vector<int> fine_scale_only_permutation() {
+  std::vector<int> p = identity_permutation();
+  for (int first : {kOri1, kOri1 + kL})
+    for (int k = 0; k < 8; ++k) p[first + k] = first + 7 - k;
   return p;
 }
 
 TEST(BuiltinMirror, PermutationSwapsOrientationBinsOnly) {
   const std::vector<int> p = builtin_mirror_permutation();
-  ASSERT_EQ(p.size(), 78u);
+  ASSERT_EQ(p.size(), 106u);
   int moved = 0;
-  for (int i = 0; i < 78; ++i) {
+  for (int i = 0; i < 106; ++i) {
     moved += p[i] != i;
     EXPECT_EQ(p[p[i]], i) << i;  // an involution
   }
-  EXPECT_EQ(moved, 16);
-  EXPECT_EQ(p[21], 28);
-  EXPECT_EQ(p[24], 25);
-  EXPECT_EQ(p[39 + 21], 39 + 28);
+  EXPECT_EQ(moved, 32);  // two 8-bin histograms, local and context
+  EXPECT_EQ(p[22], 29);
+  EXPECT_EQ(p[25], 26);
+  EXPECT_EQ(p[30], 37);
+  EXPECT_EQ(p[53 + 22], 53 + 29);
+  EXPECT_EQ(p[53 + 30 + 3], 53 + 30 + 4);
 }
 
 TEST(BuiltinMirror, MirroredTargetIsTheOracleOfTheMirroredImage) {
@@ -79,10 +92,14 @@ TEST(BuiltinMirror, MirroredTargetIsTheOracleOfTheMirroredImage) {
   const double exact = relative_error(builtin_mirror().mirror(target), want);
   const double plain = relative_error(data::hflip_target(target), want);
   const double off_by_one = relative_error(BuiltinMirror(oracle.projection(), off_by_one_permutation()).mirror(target), want);
-  std::printf("mirror relative error: exact %.3g, plain flip %.3g, bins off by one %.3g\n", exact, plain, off_by_one);
-  EXPECT_LT(exact, 1e-5);  // measured 1.6e-7 (float32 rounding)
+  const double fine_only =
+      relative_error(BuiltinMirror(oracle.projection(), fine_scale_only_permutation()).mirror(target), want);
+  std::printf("mirror relative error: exact %.3g, plain flip %.3g, bins off by one %.3g, fine scale only %.3g\n", exact,
+              plain, off_by_one, fine_only);
+  EXPECT_LT(exact, 1e-5);  // float32 rounding
   EXPECT_GT(plain, 1e-2);
   EXPECT_GT(off_by_one, 1e-2);
+  EXPECT_GT(fine_only, 1e-2);
   // Mirroring twice gives the target back; a [C, h, w] target mirrors as its batch row.
   EXPECT_LT(relative_error(builtin_mirror().mirror(builtin_mirror().mirror(target)), target), 1e-5);
   const std::vector<double> all = target.to_vector(), mirrored = builtin_mirror().mirror(target).to_vector();

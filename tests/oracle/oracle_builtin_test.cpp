@@ -91,7 +91,7 @@ TEST(BuiltinOracle, InfoAndShape) {
   EXPECT_EQ(make_oracle("builtin")->info().weights_hash, o.info().weights_hash);
   const Tensor f = o.compute(Tensor::full({2, 3, 28, 42}, 0.5));
   EXPECT_EQ(f.shape(), (Shape{2, 384, 2, 3}));
-  EXPECT_EQ(o.descriptors(Tensor::full({1, 3, 28, 42}, 0.5)).shape(), (Shape{1, 78, 2, 3}));
+  EXPECT_EQ(o.descriptors(Tensor::full({1, 3, 28, 42}, 0.5)).shape(), (Shape{1, 106, 2, 3}));
 }
 
 TEST(BuiltinOracle, DeterministicAcrossThreadsAndBatches) {
@@ -128,6 +128,70 @@ TEST(BuiltinOracle, ColourAndTextureChangesDifferWhileShiftsStayClose) {
   EXPECT_GT(colour, 3.0 * shift7);
   EXPECT_GT(colour2, 3.0 * shift7);
   EXPECT_GT(texture, 1.5 * shift7);
+}
+
+// The whole image under a global gain (darker and brighter light, with the
+// clipping to [0, 1]).
+Tensor with_gain(const Tensor& img, double gain) {
+  Tensor out = img.contiguous_copy();
+  for (float* p = out.data<float>(); p != out.data<float>() + out.numel(); ++p)
+    *p = static_cast<float>(std::min(1.0, *p * gain));
+  return out;
+}
+
+Pattern stripes_of_period(double period) {
+  return [period](double u, double) { return std::fmod(u + 1000.0, period) < period / 2; };
+}
+
+// Version 2 divides the colour and texture descriptors by the cell's mean
+// intensity: a darker or brighter copy of the scene stays far closer to it
+// than a change of texture does (without the division: 0.40 for gain 0.4).
+TEST(BuiltinOracle, GlobalGainMovesFeaturesLessThanTexture) {
+  BuiltinOracle o;
+  const Tensor img = scene(kRed, kWhite, kStripes);
+  const Tensor base = o.compute(img);
+  const double shift7 = object_distance(o.compute(scene(kRed, kWhite, kStripes, 7, 7)), base);
+  const double dark = object_distance(o.compute(with_gain(img, 0.4)), base);
+  const double light = object_distance(o.compute(with_gain(img, 1.08)), base);
+  const double texture = object_distance(o.compute(scene(kRed, kWhite, kChecker)), base);
+  std::printf("  relative feature distance: gain 0.4 %.3f gain 1.08 %.3f | shift(7,7) %.3f | stripes->checker %.3f\n",
+              dark, light, shift7, texture);
+  EXPECT_LT(dark, 0.5 * texture);
+  EXPECT_LT(light, 0.5 * texture);
+}
+
+// Mean over the object's inner cells of local descriptor k (standardised).
+double object_descriptor(const Tensor& d, int64_t k) {
+  const int64_t gh = d.size(2), gw = d.size(3);
+  double sum = 0;
+  int count = 0;
+  for (int64_t r = 0; r < gh; ++r)
+    for (int64_t c = 0; c < gw; ++c) {
+      const double u = (c + 0.5) * 14 - 112, v = (r + 0.5) * 14 - 112;
+      if (u * u + v * v > 45.0 * 45.0) continue;
+      sum += d.data<float>()[(k * gh + r) * gw + c], ++count;
+    }
+  return sum / count;
+}
+
+// The stripe period at the same colours and orientation: finer stripes put
+// more of the band energy at the small scale, so the contrast-free band
+// ratios (descriptors 41, 42: energy at radius 3 and 6 over radius 12) fall
+// as the period grows, and the features move more than under a shift.
+TEST(BuiltinOracle, StripePeriodChangesDiffer) {
+  BuiltinOracle o;
+  const Tensor fine = scene(kRed, kWhite, stripes_of_period(12)), coarse = scene(kRed, kWhite, stripes_of_period(28));
+  const Tensor df = o.descriptors(fine), dc = o.descriptors(coarse);
+  const double r3f = object_descriptor(df, 41), r3c = object_descriptor(dc, 41);
+  const double r6f = object_descriptor(df, 42), r6c = object_descriptor(dc, 42);
+  const Tensor base = o.compute(fine);
+  const double shift7 = object_distance(o.compute(scene(kRed, kWhite, stripes_of_period(12), 7, 7)), base);
+  const double period = object_distance(o.compute(coarse), base);
+  std::printf("  band ratio r3 %.2f -> %.2f, r6 %.2f -> %.2f (standardised) | distance period 12 -> 28 %.3f, "
+              "shift(7,7) %.3f\n", r3f, r3c, r6f, r6c, period, shift7);
+  EXPECT_GT(r3f, r3c + 0.5);
+  EXPECT_GT(r6f, r6c + 0.5);
+  EXPECT_GT(period, 1.5 * shift7);
 }
 
 TEST(ShapeErrors, builtin_oracle_input) {
