@@ -16,8 +16,8 @@
 #      val_crop_light and val_crop_dark separately;
 #   4. $W/table.csv (row,model,seed,shots,gt_acc,acc,map50_95,map50; val_crop),
 #      $W/table_light.csv, $W/table_dark.csv, $W/diagnostic.csv, $W/summary.md.
-# Everything goes under runs/paper (AUXFT_PAPER_DIR); the run takes ~40 min on the 2-core
-# machine when it is otherwise idle. Knobs (environment) for smoke runs only:
+# Everything goes under runs/paper (AUXFT_PAPER_DIR); the run takes ~25 min on the 2-core
+# machine when it is otherwise idle (25 min measured, docs/results.md). Knobs (environment) for smoke runs only:
 # AUXFT_PAPER_SEEDS ("1 2"), AUXFT_PAPER_BASE_EPOCHS (7), AUXFT_PAPER_TWIN_EPOCHS (4),
 # AUXFT_PAPER_MAX_BATCHES (0 = all), AUXFT_PAPER_EPISODES (100).
 set -euo pipefail

@@ -17,40 +17,15 @@
 #include "nn/safetensors.h"
 #include "nn/yolo/yolov8.h"
 #include "nn/yolo/yolov8_io.h"
+#include "tests/apps/cli_run.h"
 #include "tests/support/temp_dirs.h"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct CliRun {
-  int code = -1;       // -1: killed by a signal
-  std::string output;  // stdout and stderr together
-};
-
-CliRun run_cli(const std::vector<std::string>& args, const fs::path& dir) {
-  const fs::path log = dir / "cli_output.txt";
-  std::vector<std::string> argv_s{AUXFT_CLI_EXE};
-  argv_s.insert(argv_s.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : argv_s) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    ::dup2(fd, 1);
-    ::dup2(fd, 2);
-    ::execv(argv[0], argv.data());
-    ::_exit(127);
-  }
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  CliRun r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream in(log);
-  r.output.assign(std::istreambuf_iterator<char>(in), {});
-  return r;
-}
+using auxft::testing::CliRun;
+using auxft::testing::run_cli;
 
 fs::path test_dir() { return auxft::testing::process_temp_dir("auxft_cli_finetune"); }
 
