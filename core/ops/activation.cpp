@@ -11,7 +11,7 @@
 // SiLU runs after every conv of YOLOv8 (~1e8 elements per training step), so
 // these loops are flat, parallel and written to vectorise. sigmoid never
 // overflows: with e = exp(-|x|) in (0, 1], s = 1/(1+e) for x >= 0 and
-// e/(1+e) for x < 0. In float, exp goes through exp_nonpos_f32 below (glibc's
+// e/(1+e) for x < 0. In float, exp goes through exp_nonpos_f32 (exp_f32.h; glibc's
 // expf is scalar, ~5x slower here); double keeps std::exp, since double is the
 // gradcheck and reference path. silu saves only x (its input, usually already
 // alive as the BN output) and recomputes s in backward instead of keeping a
@@ -22,41 +22,13 @@
 #include <cstdint>
 
 #include "core/autograd/tape.h"
+#include "core/kernels/exp_f32.h"
+#include "core/kernels/gelu_f32.h"
 #include "core/kernels/parallel.h"
 #include "core/ops/ops.h"
 
 namespace auxft {
 namespace {
-
-// exp(a) for a <= 0 (or NaN), branch-free so that GCC vectorises the loops
-// that call it. Cephes' expf scheme: a = n ln2 + r with |r| <= ln2/2,
-// exp(r) by a degree-7 polynomial, then scaling by 2^n. Max relative error
-// ~1e-7 (about 1 ulp) down to the smallest denormal; 0 below -104, where
-// exp(a) rounds to 0 in float. n is read from the bits of a rounded float
-// (no float->int conversion, which would be undefined for NaN).
-inline float exp_nonpos_f32(float a) {
-  const bool underflow = a < -104.0f;
-  a = underflow ? -104.0f : a;
-  const float kMagic = 12582912.0f;  // 1.5 * 2^23: adding it rounds to an integer
-  const float t = a * 1.44269504088896341f + kMagic;
-  const float n = t - kMagic;
-  float r = a - n * 0.693359375f;  // ln2 split in a high part exact in float ...
-  r = r - n * -2.12194440e-4f;     // ... and the low remainder (Cody-Waite)
-  float p = 1.9875691500e-4f;
-  p = p * r + 1.3981999507e-3f;
-  p = p * r + 8.3334519073e-3f;
-  p = p * r + 4.1665795894e-2f;
-  p = p * r + 1.6666665459e-1f;
-  p = p * r + 5.0000001201e-1f;
-  p = p * r * r + r + 1.0f;
-  const int32_t ni = std::bit_cast<int32_t>(t) - std::bit_cast<int32_t>(kMagic);  // n in [-151, 0]
-  // 2^n in two factors so that each stays a normal float (n alone can reach -151).
-  const int32_t n1 = ni / 2, n2 = ni - n1;
-  const float s1 = std::bit_cast<float>(static_cast<uint32_t>(n1 + 127) << 23);
-  const float s2 = std::bit_cast<float>(static_cast<uint32_t>(n2 + 127) << 23);
-  const float y = p * s1 * s2;
-  return underflow ? 0.0f : y;
-}
 
 // exp(-|x|), in (0, 1]: the only exponential the stable sigmoid needs.
 // Overloaded rather than templated so float takes the vectorisable path.
@@ -121,21 +93,23 @@ void relu_backward(T* __restrict dx, const T* __restrict dout, const T* __restri
   });
 }
 
-// GELU is not on YOLOv8's path (DINOv2's MLP uses it): computed in double for
-// float too, because erfc's argument -x/sqrt2 rounded to float would cost
-// ~2x^2 ulp of relative error in the far negative tail.
+// GELU is not on YOLOv8's path (DINOv2's MLP uses it). Float forward uses the
+// vectorised gelu_f32 (gelu_f32.h; Phi within ~4 ulp); double, the gradcheck and
+// reference path, keeps std::erfc. The backward stays in double for both.
 constexpr double kInvSqrt2 = 0.70710678118654752440;
 constexpr double kInvSqrt2Pi = 0.39894228040143267794;
 
+inline void gelu_forward_range(float* __restrict out, const float* __restrict x, int64_t lo, int64_t hi) {
+  for (int64_t i = lo; i < hi; ++i) out[i] = gelu_f32(x[i]);
+}
+inline void gelu_forward_range(double* __restrict out, const double* __restrict x, int64_t lo, int64_t hi) {
+  // erfc(-x/sqrt2)/2 rather than (1 + erf(x/sqrt2))/2: no cancellation for x << 0.
+  for (int64_t i = lo; i < hi; ++i) out[i] = x[i] * 0.5 * std::erfc(-x[i] * kInvSqrt2);
+}
+
 template <typename T>
 void gelu_forward(T* __restrict out, const T* __restrict x, int64_t n) {
-  parallel_for(n, 30, [&](int64_t lo, int64_t hi) {
-    for (int64_t i = lo; i < hi; ++i) {
-      const double v = x[i];
-      // erfc(-x/sqrt2)/2 rather than (1 + erf(x/sqrt2))/2: no cancellation for x << 0.
-      out[i] = static_cast<T>(v * 0.5 * std::erfc(-v * kInvSqrt2));
-    }
-  });
+  parallel_for(n, 30, [&](int64_t lo, int64_t hi) { gelu_forward_range(out, x, lo, hi); });
 }
 
 template <typename T>

@@ -7,6 +7,8 @@
 //
 // either in this order (tmp (H, OW), when H <= OH) or rows first (tmp (OH, W)),
 // whichever runs the gather over fewer rows. Same value up to rounding.
+// On scratch planes of 8 rows or more the column pass runs on the transposed
+// plane as row axpys (vectorised), with bitwise the same result.
 //
 // VJP (the exact adjoint: the same passes transposed, in reverse order), e.g.
 // for columns first:
@@ -105,6 +107,54 @@ void cols_adjoint(T* din, const T* dout, const Taps<T>& t, int64_t R, int64_t W,
   }
 }
 
+// The column pass on planes of at least kMinTransposedRows rows runs on the
+// transposed plane: a gather / scatter along a row becomes whole-row axpys
+// (rows_apply / rows_adjoint with the column table, vectorised over the R
+// rows) at the price of transposing the plane in and out. Each element still
+// sums the same products in the same (output, tap) order, starting from the
+// same value, so both paths give bitwise the same result.
+constexpr int64_t kMinTransposedRows = 8;
+
+// dst (C, R) = src (R, C) transposed.
+template <typename T>
+void transpose(T* dst, const T* src, int64_t R, int64_t C) {
+  for (int64_t r = 0; r < R; ++r)
+    for (int64_t c = 0; c < C; ++c) dst[c * R + r] = src[r * C + c];
+}
+
+// Per-thread scratch of the transposed column passes, sized on first use.
+template <typename T>
+struct TransposeScratch {
+  std::vector<T> a, b;
+  void reserve(size_t na, size_t nb) {
+    if (a.size() < na) a.resize(na);
+    if (b.size() < nb) b.resize(nb);
+  }
+};
+
+// cols_apply, out (R, OW) from in (R, W).
+template <typename T>
+void cols_apply_any(T* out, const T* in, const Taps<T>& t, int64_t R, int64_t W, int64_t OW,
+                    TransposeScratch<T>& s) {
+  if (R < kMinTransposedRows) return cols_apply(out, in, t, R, W, OW);
+  s.reserve(static_cast<size_t>(W * R), static_cast<size_t>(OW * R));
+  transpose(s.a.data(), in, R, W);            // (W, R)
+  rows_apply(s.b.data(), s.a.data(), t, OW, R);  // (OW, R)
+  transpose(out, s.b.data(), OW, R);
+}
+
+// cols_adjoint, din (R, W) += from dout (R, OW).
+template <typename T>
+void cols_adjoint_any(T* din, const T* dout, const Taps<T>& t, int64_t R, int64_t W, int64_t OW,
+                      TransposeScratch<T>& s) {
+  if (R < kMinTransposedRows) return cols_adjoint(din, dout, t, R, W, OW);
+  s.reserve(static_cast<size_t>(OW * R), static_cast<size_t>(W * R));
+  transpose(s.a.data(), dout, R, OW);            // (OW, R)
+  transpose(s.b.data(), din, R, W);              // (W, R): the sums start from din
+  rows_adjoint(s.b.data(), s.a.data(), t, OW, R);
+  transpose(din, s.b.data(), W, R);
+}
+
 // Both passes' tables, their order and the per-plane cost, shared by the
 // forward and its adjoint. The column pass is the slow (gather) one, so it
 // runs on the smaller of the two row counts: first when rows are upsampled
@@ -133,15 +183,16 @@ void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_
   parallel_for(planes, ps.cost(), [&](int64_t p0, int64_t p1) {
     // One scratch plane per thread block, reused for all of its planes.
     std::vector<T> tmp(ps.scratch());
+    TransposeScratch<T> ts;
     for (int64_t p = p0; p < p1; ++p) {
       const T* xp = x + p * H * W;
       T* op = out + p * OH * OW;
       if (cfirst) {
-        cols_apply(tmp.data(), xp, cols, H, W, OW);  // tmp (H, OW)
+        cols_apply_any(tmp.data(), xp, cols, H, W, OW, ts);  // tmp (H, OW)
         rows_apply(op, tmp.data(), rows, OH, OW);
       } else {
         rows_apply(tmp.data(), xp, rows, OH, W);     // tmp (OH, W)
-        cols_apply(op, tmp.data(), cols, OH, W, OW);
+        cols_apply_any(op, tmp.data(), cols, OH, W, OW, ts);
       }
     }
   });
@@ -156,6 +207,7 @@ void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& 
   const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
   parallel_for(planes, ps.cost(), [&](int64_t p0, int64_t p1) {
     std::vector<T> dtmp(ps.scratch());
+    TransposeScratch<T> ts;
     for (int64_t p = p0; p < p1; ++p) {
       const T* gp = dout + p * OH * OW;
       T* dp = dinp + p * H * W;
@@ -164,9 +216,9 @@ void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& 
       std::fill(dtmp.begin(), dtmp.end(), T(0));
       if (cfirst) {
         rows_adjoint(dtmp.data(), gp, rows, OH, OW);  // dtmp (H, OW)
-        cols_adjoint(dp, dtmp.data(), cols, H, W, OW);
+        cols_adjoint_any(dp, dtmp.data(), cols, H, W, OW, ts);
       } else {
-        cols_adjoint(dtmp.data(), gp, cols, OH, W, OW);  // dtmp (OH, W)
+        cols_adjoint_any(dtmp.data(), gp, cols, OH, W, OW, ts);  // dtmp (OH, W)
         rows_adjoint(dp, dtmp.data(), rows, OH, W);
       }
     }
