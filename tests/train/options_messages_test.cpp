@@ -9,14 +9,7 @@
 namespace auxft::train {
 namespace {
 
-std::string invalid_argument_of(const TrainOptions& o) {
-  try {
-    train(o);
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "";
-}
+using testing::invalid_argument_of;
 
 TEST(TrainOptionsMessages, TooManyWorkersIsRejected) {
   TrainOptions o = testing::small_run(testing::trainer_fixture(4), "workers");

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
@@ -114,6 +115,16 @@ inline TrainOptions small_run(const TrainerFixture& f, const std::string& name) 
   o.out = (f.dir / "runs" / name).string();
   o.exist_ok = true;
   return o;
+}
+
+// What train(o) throws as std::invalid_argument ("" when it does not).
+inline std::string invalid_argument_of(const TrainOptions& o) {
+  try {
+    train(o);
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
 }
 
 }  // namespace auxft::train::testing

@@ -19,6 +19,8 @@
 namespace auxft::train {
 namespace {
 
+using testing::invalid_argument_of;
+
 namespace fs = std::filesystem;
 using Tensors = std::map<std::string, std::vector<double>>;
 
@@ -49,15 +51,6 @@ const std::string& base_weights() {
     return train(o).last;
   }();
   return path;
-}
-
-std::string invalid_argument_of(const TrainOptions& o) {
-  try {
-    train(o);
-  } catch (const std::invalid_argument& e) {
-    return e.what();
-  }
-  return "";
 }
 
 TEST(TrainOnlyHead, ChangesOnlyTheClassBranchAndCarriesTheTranslator) {
