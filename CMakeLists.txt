@@ -18,6 +18,7 @@ option(AUXFT_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(AUXFT_WERROR "Treat warnings as errors" OFF)
 option(AUXFT_SANITIZE "Build with ASan and UBSan" OFF)
 option(AUXFT_BUILD_TESTS "Build the tests" ON)
+option(AUXFT_MPI "Data-parallel training over MPI when an MPI is found (OpenMPI: libopenmpi-dev)" ON)
 
 add_compile_options(-Wall -Wextra)
 if(AUXFT_WERROR)
@@ -39,8 +40,12 @@ endif()
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(Threads REQUIRED)
+if(AUXFT_MPI)
+  find_package(MPI COMPONENTS CXX)  # optional: without it, dist/ is the one-process group
+endif()
 
 add_subdirectory(util)
+add_subdirectory(dist)
 add_subdirectory(core)
 # One static library per folder, each depending only on the ones before it.
 foreach(lib data nn datasets oracle train export personalize)

@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "apps/command.h"
+#include "dist/process_group.h"
 
 namespace auxft::apps {
 
@@ -29,6 +30,12 @@ int main(int argc, char** argv) {
   if (!std::getenv("OMP_WAIT_POLICY")) {
     setenv("OMP_WAIT_POLICY", "PASSIVE", 1);
     execv("/proc/self/exe", argv);  // returns only on failure: then carry on as we are
+  }
+  try {
+    auxft::dist::init(&argc, &argv);  // MPI under mpirun (docs/distributed.md); nothing otherwise
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "auxft: error: %s\n", e.what());
+    return 1;
   }
   CLI::App app{"auxft: personalizable YOLOv8 detectors with auxiliary feature translation (AuXFT)"};
   app.require_subcommand(1);

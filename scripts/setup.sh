@@ -13,6 +13,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev
   libopencv-dev libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
   python3 python3-numpy python3-torch libtcmalloc-minimal4
+  libopenmpi-dev openmpi-bin
 )
 
 if [ "${AUXFT_SKIP_APT:-0}" != 1 ]; then
