@@ -4,7 +4,12 @@
 // an interruption and it continues with the first unfinished shard; entries
 // whose checksum fails are recomputed. Exits non-zero on a transient failure
 // (out of memory: nothing recorded, run it again) and when every image failed.
+// Under `mpirun -np N` the ranks share the shards (shard k: rank k % N) and
+// rank 0 writes the manifest (docs/distributed.md); an error on any rank ends
+// the whole job (MPI_Abort) with that rank's message.
+#include <algorithm>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -12,6 +17,7 @@
 
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
+#include "dist/process_group.h"
 #include "oracle/oracle_cache.h"
 #include "oracle/oracle.h"
 
@@ -36,8 +42,18 @@ std::vector<std::string> split_list(const std::string& s) {
   return out;
 }
 
+// Threads of one rank: --threads, else OMP_NUM_THREADS, else (several ranks
+// on this host) the cores shared evenly between them, else all cores.
+void choose_threads(int threads) {
+  if (threads > 0) return set_num_threads(threads);
+  const char* per_host = std::getenv("OMPI_COMM_WORLD_LOCAL_SIZE");
+  const long local = per_host ? std::strtol(per_host, nullptr, 10) : 1;
+  if (!std::getenv("OMP_NUM_THREADS") && local > 1) set_num_threads(std::max(1, num_threads() / static_cast<int>(local)));
+}
+
 void run_cache_oracle(const CacheOracleArgs& a) {
-  if (a.threads > 0) set_num_threads(a.threads);
+  choose_threads(a.threads);
+  const dist::ProcessGroup& g = dist::world();
   const std::vector<std::string> splits = split_list(a.splits);
   if (splits.empty()) throw std::invalid_argument("--splits: no split named");
   std::unique_ptr<oracle::Oracle> oracle = oracle::make_oracle(a.oracle, a.weights);
@@ -57,12 +73,24 @@ void run_cache_oracle(const CacheOracleArgs& a) {
   opt.data_yaml = data::fs::weakly_canonical(a.data).string();
   opt.data_root = root;
   opt.splits = splits;
-  std::fprintf(stderr, "cache-oracle: %zu images (%s) -> %s\n  oracle %s (%s, %s input, %lld x %lld x %lld float16 per image)\n",
+  if (g.is_main())
+    std::fprintf(stderr, "cache-oracle: %zu images (%s) -> %s\n  oracle %s (%s, %s input, %lld x %lld x %lld float16 per image)\n",
                images.size(), a.splits.c_str(), a.out.c_str(), info.name.c_str(), info.output.c_str(),
                info.normalisation.c_str(), static_cast<long long>(info.channels),
                static_cast<long long>(a.imgsz / info.patch), static_cast<long long>(a.imgsz / info.patch));
   const oracle::CacheWriteReport rep = oracle::write_oracle_cache(a.out, cfg, images, *oracle, opt);
-  std::fprintf(stderr, "cache-oracle: %s in %.1f s\n", rep.summary().c_str(), rep.seconds);
+  if (g.is_main()) std::fprintf(stderr, "cache-oracle: %s in %.1f s\n", rep.summary().c_str(), rep.seconds);
+}
+
+// One rank's error ends every rank of the job (the others may wait in a collective).
+void run_cache_oracle_job(const CacheOracleArgs& a) {
+  const dist::ProcessGroup& g = dist::world();
+  if (g.size() == 1) return run_cache_oracle(a);
+  try {
+    run_cache_oracle(a);
+  } catch (const std::exception& e) {
+    g.abort(e.what());
+  }
 }
 
 void setup_cache_oracle(CLI::App& root) {
@@ -83,8 +111,8 @@ void setup_cache_oracle(CLI::App& root) {
                   "linear: as the training loader with augmentation; eval: INTER_AREA when shrinking")
       ->capture_default_str();
   cmd->add_flag("--overwrite", args->overwrite, "Replace a cache made with another configuration");
-  cmd->add_option("--threads", args->threads, "CPU threads (default: all)")->check(ThreadCount);
-  cmd->callback([args] { run_cache_oracle(*args); });
+  cmd->add_option("--threads", args->threads, "CPU threads (default: all; under mpirun, the cores shared between the ranks of a host)")->check(ThreadCount);
+  cmd->callback([args] { run_cache_oracle_job(*args); });
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include "apps/command.h"
 #include "apps/train_cli.h"
+#include "dist/process_group.h"
 #include "train/trainer.h"
 
 namespace auxft::apps {
@@ -99,7 +100,14 @@ void setup(CLI::App& root) {
     train::TrainOptions opt = *o;
     if (!opt.resume && opt.data.empty()) throw CLI::RequiredError("--data (unless --resume)");
     opt.explicit_options = given_options(*cmd);
-    train::train(opt);
+    const dist::ProcessGroup& world = dist::world();
+    if (world.size() == 1) return train::train(opt), void();
+    // Data-parallel: an error on one rank ends the job instead of leaving the others waiting in a collective.
+    try {
+      train::train(opt);
+    } catch (const std::exception& e) {
+      world.abort(e.what());
+    }
   });
 }
 

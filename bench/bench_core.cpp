@@ -1,16 +1,19 @@
 // bench_core: the GEMM backend and conv2d on YOLOv8n / AuXFT shapes.
 //
 // Prints, at 1 and 2 threads:
-//   - sgemm GFLOP/s of core/kernels/gemm.h on 1024^3 and on the GEMM shapes
-//     the conv layers below reduce to (M = OC, N = OH*OW, K = C*KH*KW);
+//   - sgemm GFLOP/s of both single-thread kernels under core/kernels/gemm.h
+//     (Eigen, our AVX-512 one) with gemm's thread split, on 1024^3, the GEMM
+//     shapes the conv layers reduce to (forward M = OC, N = OH*OW, K =
+//     C*KH*KW; dW and dx products) and the DINOv2 linears;
 //   - conv2d forward and backward (dx + dW; dW only for the RGB stem, whose
 //     input needs no gradient) GFLOP/s per layer at batch 1 and 4, and as a
 //     % of the 1024^3 sgemm rate at the same thread count, re-timed right
 //     before each conv run (paired; the machine is shared);
 //   - an aggregate line: total FLOPs / total time over the layers.
 // Each number is the median of several timed runs after a warm-up run.
-// Usage: bench_core [--quick] [--only SUBSTR] [--threads N]
-//   --quick: 2 timed runs instead of 7; --only: just the conv layers whose
+// Usage: bench_core [--quick] [--gemm] [--only SUBSTR] [--threads N]
+//   --quick: 2 timed runs instead of 7; --gemm: the GEMM table only (Eigen
+//   and our AVX-512 kernel side by side); --only: just the conv layers whose
 //   name contains SUBSTR (and the 1024^3 sgemm); --threads: that thread count
 //   only (default: 2, then 1).
 // On a shared machine, give it the CPUs first (see docs/performance.md):
@@ -38,6 +41,7 @@ using namespace auxft;
 
 int g_runs = 7;
 const char* g_only = nullptr;  // conv-case name filter (--only)
+bool g_gemm_only = false;      // --gemm: the GEMM table only
 
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
@@ -62,12 +66,18 @@ double median_time(const std::function<void()>& f) {
   return median(t);
 }
 
-double sgemm_gflops(int64_t M, int64_t N, int64_t K) {
+// GFLOP/s of gemm_f32_using(kernel, ...) on op(A) (M x K) * op(B) (K x N),
+// operands stored as the transpose flags say.
+double sgemm_gflops(GemmF32Kernel kernel, bool ta, bool tb, int64_t M, int64_t N, int64_t K) {
   Generator gen(1);
-  Tensor a = Tensor::randn({M, K}, gen), b = Tensor::randn({K, N}, gen), c = Tensor::empty({M, N});
+  Tensor a = ta ? Tensor::randn({K, M}, gen) : Tensor::randn({M, K}, gen);
+  Tensor b = tb ? Tensor::randn({N, K}, gen) : Tensor::randn({K, N}, gen);
+  Tensor c = Tensor::empty({M, N});
   const float *pa = a.data<float>(), *pb = b.data<float>();
   float* pc = c.data<float>();
-  const double t = median_time([&] { gemm<float>(false, false, M, N, K, 1.f, pa, K, pb, N, 0.f, pc, N); });
+  const int64_t lda = ta ? M : K, ldb = tb ? K : N;
+  const double t =
+      median_time([&] { gemm_f32_using(kernel, ta, tb, M, N, K, 1.f, pa, lda, pb, ldb, 0.f, pc, N); });
   return 2.0 * M * N * K / t / 1e9;
 }
 
@@ -195,14 +205,35 @@ void run_threads(int threads) {
   set_num_threads(threads);
   std::printf("\n## %d thread%s\n\n", threads, threads > 1 ? "s" : "");
   // ---- GEMM --------------------------------------------------------------
-  std::printf("| sgemm M x N x K (%d thr) | GFLOP/s |\n|---|---:|\n", threads);
-  const int64_t gemm_shapes[][3] = {{1024, 1024, 1024}, {32, 28224, 144}, {64, 7056, 576}, {128, 1764, 1152},
-                                    {256, 441, 2304},   {64, 7056, 128},  {384, 7056, 576}};
-  for (auto& s : gemm_shapes) {
+  // The conv GEMMs of YOLOv8n (forward/1x1: NN, M = OC, N = OH*OW, K =
+  // C*KH*KW; dW: NT, OC x C*KH*KW x P; dx col: TN, C*KH*KW x P x OC), the
+  // DINOv2 ViT-S/14 linears at 672 (2305 tokens x 384/1536, weights
+  // transposed) and 1024^3. "% peak" is against the FMA peak of this Zen 5,
+  // ~210 GFLOP/s per core (2 x 512-bit FMA per cycle), times the threads.
+  std::printf(
+      "| sgemm M x N x K (%d thr) | op | Eigen GFLOP/s | AVX-512 GFLOP/s | AVX-512 %% peak | gemm<float> |\n"
+      "|---|---|---:|---:|---:|---|\n",
+      threads);
+  struct Shape {
+    bool ta, tb;
+    int64_t M, N, K;
+  };
+  const Shape gemm_shapes[] = {
+      {false, false, 1024, 1024, 1024}, {false, false, 32, 28224, 144}, {false, false, 64, 7056, 576},
+      {false, false, 128, 1764, 1152},  {false, false, 256, 441, 2304}, {false, false, 64, 7056, 128},
+      {false, false, 384, 7056, 576},   {false, false, 16, 112896, 27}, {false, true, 32, 144, 28224},
+      {false, true, 64, 576, 7056},     {false, true, 256, 2304, 441},  {false, true, 64, 64, 7056},
+      {true, false, 144, 28224, 32},    {true, false, 576, 7056, 64},   {false, true, 2305, 1152, 384},
+      {false, true, 2305, 384, 384},    {false, true, 2305, 1536, 384}, {false, true, 2305, 384, 1536}};
+  for (const Shape& s : gemm_shapes) {
     if (g_only && &s != &gemm_shapes[0]) break;
-    std::printf("| %lld x %lld x %lld | %.1f |\n", static_cast<long long>(s[0]), static_cast<long long>(s[1]),
-                static_cast<long long>(s[2]), sgemm_gflops(s[0], s[1], s[2]));
+    const double eigen = sgemm_gflops(GemmF32Kernel::eigen, s.ta, s.tb, s.M, s.N, s.K);
+    const double ours = sgemm_gflops(GemmF32Kernel::avx512, s.ta, s.tb, s.M, s.N, s.K);
+    std::printf("| %lld x %lld x %lld | %c%c | %.1f | %.1f | %.0f%% | %s |\n", static_cast<long long>(s.M),
+                static_cast<long long>(s.N), static_cast<long long>(s.K), s.ta ? 'T' : 'N', s.tb ? 'T' : 'N', eigen,
+                ours, 100.0 * ours / (210.0 * threads), gemm_f32_kernel_name(s.ta, s.tb, s.M, s.N, s.K));
   }
+  if (g_gemm_only) return;
   // ---- conv2d --------------------------------------------------------------
   std::printf(
       "\n| conv2d (%d thr) | batch | fwd ms/img | fwd GFLOP/s | fwd %% sgemm | bwd ms/img | bwd GFLOP/s | bwd %% sgemm |\n"
@@ -253,6 +284,8 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     if (std::strcmp(argv[i], "--quick") == 0) {
       g_runs = 2;
+    } else if (std::strcmp(argv[i], "--gemm") == 0) {
+      g_gemm_only = true;
     } else if (std::strcmp(argv[i], "--only") == 0 && i + 1 < argc) {
       g_only = argv[++i];
     } else if (std::strcmp(argv[i], "--threads") == 0 && i + 1 < argc) {
@@ -264,7 +297,7 @@ int main(int argc, char** argv) {
       }
       only_threads = static_cast<int>(n);
     } else {
-      std::fprintf(stderr, "usage: bench_core [--quick] [--only SUBSTR] [--threads N]\n");
+      std::fprintf(stderr, "usage: bench_core [--quick] [--gemm] [--only SUBSTR] [--threads N]\n");
       return 2;
     }
   }

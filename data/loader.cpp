@@ -54,6 +54,11 @@ DataLoader::DataLoader(std::shared_ptr<const YoloDataset> dataset, LoaderOptions
   if (!ds_) throw std::invalid_argument("DataLoader: no dataset");
   if (opt_.batch_size < 1 || opt_.imgsz < 1)
     throw std::invalid_argument("DataLoader: batch_size and imgsz must be >= 1");
+  if (opt_.shard_count < 1 || opt_.shard_rank < 0 || opt_.shard_rank >= opt_.shard_count ||
+      opt_.batch_size % opt_.shard_count != 0)
+    throw std::invalid_argument("DataLoader: shard " + std::to_string(opt_.shard_rank) + " of " +
+                                std::to_string(opt_.shard_count) + " does not split batch_size " +
+                                std::to_string(opt_.batch_size) + " evenly");
   util::checked_thread_count(opt_.workers, "DataLoader: workers");
   check_augment_options(opt_.augment, opt_.imgsz, static_cast<bool>(oracle_));
   if (opt_.indices.empty()) {
@@ -262,9 +267,16 @@ void DataLoader::start_epoch(int64_t epoch) {
   cv_.notify_all();
 }
 
+std::vector<int64_t> DataLoader::batch_indices(int64_t k) const {
+  const int64_t B = opt_.batch_size, n = static_cast<int64_t>(order_.size());
+  const int64_t share = B / opt_.shard_count;  // the trainer refuses a batch the ranks do not divide
+  const int64_t begin = std::min(n, k * B + opt_.shard_rank * share);
+  const int64_t end = std::min(n, opt_.shard_count == 1 ? k * B + B : begin + share);
+  return {order_.begin() + begin, order_.begin() + end};
+}
+
 void DataLoader::worker_loop() {
   const int64_t window = std::max({opt_.prefetch, opt_.workers, 1});
-  const int64_t B = opt_.batch_size;
   std::unique_lock<std::mutex> lock(mu_);
   for (;;) {
     cv_.wait(lock, [&] { return stop_ || (started_ && next_job_ < num_batches_ && next_job_ < consumed_ + window); });
@@ -272,8 +284,7 @@ void DataLoader::worker_loop() {
     const int64_t k = next_job_++;
     const uint64_t gen = generation_;
     const int64_t epoch = epoch_;
-    const auto first = order_.begin() + k * B;
-    const std::vector<int64_t> idx(first, first + std::min<int64_t>(B, static_cast<int64_t>(order_.size()) - k * B));
+    const std::vector<int64_t> idx = batch_indices(k);
     lock.unlock();
     Batch batch;
     std::exception_ptr err;
@@ -302,9 +313,7 @@ bool DataLoader::next(Batch& out) {
     if (consumed_ >= num_batches_) return false;
     const int64_t k = consumed_;
     if (workers_.empty()) {
-      const int64_t B = opt_.batch_size;
-      const auto first = order_.begin() + k * B;
-      const std::vector<int64_t> idx(first, first + std::min<int64_t>(B, static_cast<int64_t>(order_.size()) - k * B));
+      const std::vector<int64_t> idx = batch_indices(k);
       const int64_t epoch = epoch_;
       ++consumed_;
       lock.unlock();

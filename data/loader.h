@@ -66,6 +66,11 @@ struct LoaderOptions {
   int prefetch = 2;  // batches built ahead of the consumer
   AugmentOptions augment;
   std::vector<int64_t> indices;  // the samples (and base order) to use; empty = all
+  // Data-parallel share: batch k holds only part shard_rank of shard_count
+  // of the global batch order[k*B .. (k+1)*B) (B = batch_size, the GLOBAL
+  // batch): its items [r*B/n, (r+1)*B/n). The order, the mosaic partners and
+  // every sample's augmentation are those of the unsharded loader.
+  int shard_rank = 0, shard_count = 1;
 };
 
 struct BatchBox {
@@ -133,6 +138,8 @@ class DataLoader {
   void augment_geometry(const cv::Mat& img, const Sample& s, Item& it, Generator& g) const;
   // Reads an image; reports it (once) and returns an empty Mat when it cannot.
   cv::Mat read_or_skip(const Sample& s) const;
+  // The dataset indices of batch k of order_ (this loader's share of it). Caller holds mu_.
+  std::vector<int64_t> batch_indices(int64_t k) const;
   void worker_loop();
   void start_workers();  // throws (after joining the ones started) if the system refuses a thread
   void stop_workers();

@@ -88,6 +88,7 @@ struct Request::Impl {
 #endif
 };
 
+Request::Request() = default;
 Request::Request(Request&&) noexcept = default;
 Request& Request::operator=(Request&& o) noexcept {
   if (this != &o) {
@@ -109,6 +110,17 @@ void Request::wait() {
   check(MPI_Wait(&impl_->req, MPI_STATUS_IGNORE), "MPI_Wait");
 #endif
   impl_.reset();
+}
+
+bool Request::test() {
+  if (!impl_) return true;
+#ifdef AUXFT_WITH_MPI
+  int done = 0;
+  check(MPI_Test(&impl_->req, &done, MPI_STATUS_IGNORE), "MPI_Test");
+  if (!done) return false;
+#endif
+  impl_.reset();
+  return true;
 }
 
 #ifdef AUXFT_WITH_MPI

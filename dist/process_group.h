@@ -36,11 +36,14 @@ void finalize();
 // Destroying an unwaited request waits.
 class Request {
  public:
-  Request() = default;
+  Request();  // out of line: Impl is complete only in process_group.cpp
   Request(Request&&) noexcept;
   Request& operator=(Request&&) noexcept;
   ~Request();
   void wait();
+  // Lets MPI progress the collective (MPI_Test); true once it has completed
+  // (the request is then done, as after wait()).
+  bool test();
   bool pending() const { return impl_ != nullptr; }
 
  private:

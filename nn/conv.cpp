@@ -10,8 +10,10 @@ Conv::Conv(int64_t c1, int64_t c2, int64_t k, int64_t stride, Generator* gen) {
   bn = register_module("bn", std::make_shared<BatchNorm2d>(c2));
 }
 
+// BN and SiLU as one fused op (batch_norm_silu: one pass over memory each
+// way, no stored BN output), bitwise the same forward as silu(bn(y)).
 Tensor Conv::forward_impl(const Tensor& x) {
-  return silu(bn->forward(conv->forward(x)));
+  return bn->forward_silu(conv->forward(x));
 }
 
 int Conv::emit(frozen::Builder& b, int x) const {

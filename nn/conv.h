@@ -3,8 +3,9 @@
 // and "bn", so a Conv named P owns P.conv.weight and P.bn.{weight, bias,
 // running_mean, running_var, num_batches_tracked}.
 //
-// No hand-written backward: gradients flow through the tape over conv2d,
-// batch_norm2d and silu. Checked by tests/nn/modules_grad_test.cpp.
+// No hand-written backward: gradients flow through the tape over conv2d and
+// the fused batch_norm_silu (= silu(batch_norm2d)). Checked by
+// tests/nn/modules_grad_test.cpp.
 #pragma once
 
 #include <memory>

@@ -51,9 +51,17 @@ BatchNorm2d::BatchNorm2d(int64_t c, double eps_, double momentum_) : eps(eps_), 
   register_buffer("num_batches_tracked", &num_batches_tracked);
 }
 
-Tensor BatchNorm2d::forward_impl(const Tensor& x) {
+Tensor BatchNorm2d::forward_impl(const Tensor& x) { return normalise(x, false); }
+
+Tensor BatchNorm2d::forward_silu(const Tensor& x) {
+  const ModuleScope scope = enter_scope();
+  return normalise(x, true);
+}
+
+Tensor BatchNorm2d::normalise(const Tensor& x, bool then_silu) {
   const bool training = is_training();
-  Tensor y = batch_norm2d(x, weight, bias, running_mean, running_var, training, momentum, eps);
+  Tensor y = then_silu ? batch_norm_silu(x, weight, bias, running_mean, running_var, training, momentum, eps)
+                       : batch_norm2d(x, weight, bias, running_mean, running_var, training, momentum, eps);
   if (training) num_batches_tracked.data<int64_t>()[0] += 1;
   return y;
 }

@@ -41,6 +41,8 @@ class Conv2d : public UnaryModule, public FreezableUnary {
 class BatchNorm2d : public UnaryModule {
  public:
   explicit BatchNorm2d(int64_t c, double eps = 1e-3, double momentum = 0.03);
+  // silu(forward(x)) as the one fused op batch_norm_silu, under this module's path.
+  Tensor forward_silu(const Tensor& x);
 
   Tensor weight, bias;                    // gamma = 1, beta = 0
   Tensor running_mean, running_var;       // 0 and 1
@@ -49,6 +51,7 @@ class BatchNorm2d : public UnaryModule {
 
  private:
   Tensor forward_impl(const Tensor& x) override;
+  Tensor normalise(const Tensor& x, bool then_silu);
 };
 
 // nn.Upsample(scale_factor=2, mode='nearest').

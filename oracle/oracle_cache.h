@@ -120,7 +120,10 @@ struct CacheWriteReport {
 // fails is recomputed (report.corrupt). Throws CacheError when dir holds a
 // cache with another configuration (unless overwrite), on a transient
 // failure (see CacheImageLoader; nothing is recorded for it), and when every
-// image failed (the manifest is written first).
+// image failed (the manifest is written first). Under mpirun (dist::world()
+// of N > 1 ranks) every rank calls it with the same arguments: shard k is
+// rank k % N's, rank 0 writes the manifest, and the report is the job's
+// (oracle/oracle_cache_ranks.h); the caller aborts the job on an exception.
 CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& cfg,
                                     const std::vector<CacheImage>& images, Oracle& oracle,
                                     const CacheWriteOptions& opt = {});

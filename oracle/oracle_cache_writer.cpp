@@ -26,12 +26,15 @@
 #include <map>
 #include <sstream>
 #include <system_error>
+#include <thread>
 
 #include "oracle/float16.h"
 #include "core/ops/ops.h"
 #include "data/image.h"
 #include "data/image_check.h"
 #include "oracle/oracle_cache_format.h"
+#include "oracle/oracle_cache_ranks.h"
+#include "util/atomic_file.h"
 #include "util/progress.h"
 #include "data/transforms.h"
 #include "data/yolo_dataset.h"
@@ -240,8 +243,9 @@ ShardCheck check_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& 
                         fnv1a64(entry.data(), h.entry_bytes) == h.records[j].checksum;
     if (!intact) {
       ++c.corrupt;
-      std::fprintf(stderr, "warning: %s entry %lld (key '%s'): checksum mismatch, recomputing it\n", path.c_str(),
-                   static_cast<long long>(j), im.key.c_str());
+      std::fprintf(stderr, "%swarning: %s entry %lld (key '%s'): checksum mismatch, recomputing it\n",
+                   cache_ranks::rank_prefix(dist::world()).c_str(), path.c_str(), static_cast<long long>(j),
+                   im.key.c_str());
     }
     // A failed entry's reason lives in the manifest; without it, redo the entry.
     c.keep[static_cast<size_t>(j)] = intact && (h.records[j].status == 0 || old_errors.count(im.key));
@@ -450,7 +454,8 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
         r.checksum = fnv1a64(zeros.data(), p.entry_bytes);
         errors[im.key] = l.error;
         ++rep.failed;
-        std::fprintf(stderr, "warning: %s: %s (no oracle features cached)\n", im.path.c_str(), l.error.c_str());
+        std::fprintf(stderr, "%swarning: %s: %s (no oracle features cached)\n",
+                     cache_ranks::rank_prefix(dist::world()).c_str(), im.path.c_str(), l.error.c_str());
       } else {
         const float* f = feats.data<float>() + static_cast<int64_t>(j++) * per;
         for (int64_t e = 0; e < per; ++e) {
@@ -473,8 +478,11 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
   if (::fsync(tmp.fd) != 0) throw CacheError("oracle cache: fsync of " + tmp.path + " failed: " + std::strerror(errno));
   ::close(tmp.fd);
   tmp.fd = -1;
-  if (::rename(tmp.path.c_str(), path.c_str()) != 0)
-    throw CacheError("oracle cache: cannot rename " + tmp.path + " to " + path + ": " + std::strerror(errno));
+  try {
+    util::commit_file(tmp.path, path);  // the rename, with the kill-test fault hook (util/atomic_file.h)
+  } catch (const std::exception& e) {
+    throw CacheError(std::string("oracle cache: ") + e.what());
+  }
   tmp.committed = true;
   fsync_dir(p.dir);
 }
@@ -528,6 +536,121 @@ void clean_dir(const Plan& p) {
 
 }  // namespace
 
+namespace {
+
+// Rank 0's preparation of the folder: the earlier run's manifest (a cache of
+// another configuration is refused, or removed with --overwrite), then the
+// leftovers of killed runs.
+OldManifest prepare_folder(const Plan& p, const CacheWriteOptions& opt) {
+  const std::string manifest_path = p.dir + "/" + kManifest;
+  OldManifest old;
+  try {
+    old = read_old_manifest(manifest_path);
+  } catch (const CacheError& e) {
+    throw CacheError("oracle cache " + p.dir + ": " + e.what());
+  }
+  if (old.present && old.fingerprint != p.fp_hex) {
+    if (!opt.overwrite) {
+      std::string diff;
+      for (const auto& op : json::diff(old.config, p.config)) {
+        diff += (diff.empty() ? "" : "; ") + op.value("path", std::string()) + " -> " + op.value("value", json()).dump();
+      }
+      throw CacheError("oracle cache " + p.dir + " was made with another configuration (" + diff +
+                       "); choose another --out, or --overwrite to replace it");
+    }
+    for (const auto& e : fs::directory_iterator(p.dir))
+      if (e.path().filename().string().rfind("shard-", 0) == 0) fs::remove(e.path());
+    fs::remove(manifest_path);
+    old = OldManifest{};
+  }
+  clean_dir(p);
+  return old;
+}
+
+// The reasons of the earlier run's failed entries, read by rank 0, for every
+// rank. The other ranks wait here until rank 0 has cleaned the folder.
+std::map<std::string, std::string> broadcast_errors(const dist::ProcessGroup& g,
+                                                    const std::map<std::string, std::string>& errors) {
+  if (g.size() == 1) return errors;
+  std::string s = g.is_main() ? json(errors).dump() : std::string();
+  g.broadcast(s);
+  return json::parse(s).get<std::map<std::string, std::string>>();
+}
+
+// Checks this rank's shards against the plan (a full read of each): what can
+// be kept, and the kept failed entries with their reasons.
+cache_ranks::RankTally check_own_shards(const Plan& p, const std::vector<CacheImage>& images,
+                                        const std::map<std::string, std::string>& old_errors,
+                                        std::vector<ShardCheck>& checks, const dist::ProcessGroup& g) {
+  cache_ranks::RankTally t;
+  for (int64_t k = 0; k < p.shards; ++k) {
+    if (!cache_ranks::owns_shard(g, k)) continue;
+    ShardCheck& c = checks[static_cast<size_t>(k)];
+    try {
+      c = check_shard(p, k, images, old_errors);
+    } catch (const CacheError& e) {
+      throw CacheError("oracle cache " + p.dir + ": " + e.what());
+    }
+    t.counts.corrupt += c.corrupt;
+    if (c.all_kept()) {
+      t.complete.push_back(k);
+      ++t.counts.shards_reused;
+    }
+    const int64_t n = p.shard_count(k, static_cast<int64_t>(images.size()));
+    t.counts.reused += c.kept();
+    t.todo += n - c.kept();
+    // Kept failed entries keep their reasons (check_shard keeps only those that have one).
+    for (int64_t j = 0; j < n && c.usable; ++j) {
+      const std::string& key = images[static_cast<size_t>(k * p.shard_size + j)].key;
+      const auto reason = old_errors.find(key);
+      if (c.keep[static_cast<size_t>(j)] && c.header.records[static_cast<size_t>(j)].status != 0 &&
+          reason != old_errors.end()) {
+        t.errors[key] = reason->second;
+        ++t.counts.failed;
+      }
+    }
+  }
+  return t;
+}
+
+// The failed entries of this rank's shards.
+std::map<std::string, std::string> own_errors(const Plan& p, const std::vector<CacheImage>& images,
+                                              const std::map<std::string, std::string>& errors,
+                                              const dist::ProcessGroup& g) {
+  std::map<std::string, std::string> out;
+  for (int64_t k = 0; k < p.shards; ++k) {
+    if (!cache_ranks::owns_shard(g, k)) continue;
+    for (int64_t j = 0; j < p.shard_count(k, static_cast<int64_t>(images.size())); ++j) {
+      const std::string& key = images[static_cast<size_t>(k * p.shard_size + j)].key;
+      if (auto it = errors.find(key); it != errors.end()) out[key] = it->second;
+    }
+  }
+  return out;
+}
+
+// Rank 0, before the final manifest of a job of several ranks: every shard
+// must be there, at its planned size, else the other ranks wrote into a
+// folder rank 0 does not see (no shared filesystem). Retried for a few
+// seconds, as a network filesystem may show another host's rename late.
+void check_shards_visible(const Plan& p, int64_t n_images, int ranks) {
+  for (int64_t k = 0; k < p.shards; ++k) {
+    const std::string path = p.dir + "/" + shard_name(k);
+    const uint64_t n = static_cast<uint64_t>(p.shard_count(k, n_images));
+    const uint64_t want = data_offset_for(n) + p.entry_bytes * n;
+    for (int attempt = 0;; ++attempt) {
+      struct stat st;
+      if (::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode) && static_cast<uint64_t>(st.st_size) == want) break;
+      if (attempt == 20)
+        throw CacheError("oracle cache " + p.dir + ": " + shard_name(k) + ", written by rank " +
+                         std::to_string(k % ranks) + ", is missing or incomplete for rank 0: the cache folder must be "
+                         "on a filesystem every rank shares (docs/distributed.md)");
+      std::this_thread::sleep_for(std::chrono::milliseconds(250));
+    }
+  }
+}
+
+}  // namespace
+
 CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& cfg,
                                     const std::vector<CacheImage>& images, Oracle& oracle,
                                     const CacheWriteOptions& opt) {
@@ -544,8 +667,7 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
       throw CacheError("oracle cache: image keys must be unique and sorted (" + images[i - 1].key + ", " +
                        images[i].key + ")");
 
-  fs::create_directories(dir);
-  DirLock lock(dir);
+  const dist::ProcessGroup& g = dist::world();
   Plan p;
   p.dir = dir;
   p.S = cfg.imgsz, p.C = info.channels, p.gh = cfg.imgsz / info.patch, p.gw = p.gh;
@@ -555,78 +677,67 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
   p.config = config_to_json(cfg, p.gh, p.gw);
   p.fp_hex = fingerprint_hex(p.config);
   fingerprint_bytes(p.fp_hex, p.fp);
+  cache_ranks::check_same_plan(g, cache_ranks::plan_text(dir, p.fp_hex, opt, images));
 
-  // What an earlier run left.
-  const std::string manifest_path = dir + "/" + kManifest;
+  // Rank 0 alone locks the folder, reads what an earlier run left and cleans it.
+  std::unique_ptr<DirLock> lock;
   OldManifest old;
-  try {
-    old = read_old_manifest(manifest_path);
-  } catch (const CacheError& e) {
-    throw CacheError("oracle cache " + dir + ": " + e.what());
+  if (g.is_main()) {
+    fs::create_directories(dir);
+    lock = std::make_unique<DirLock>(dir);
+    old = prepare_folder(p, opt);
   }
-  if (old.present && old.fingerprint != p.fp_hex) {
-    if (!opt.overwrite) {
-      std::string diff;
-      for (const auto& op : json::diff(old.config, p.config)) {
-        diff += (diff.empty() ? "" : "; ") + op.value("path", std::string()) + " -> " + op.value("value", json()).dump();
-      }
-      throw CacheError("oracle cache " + dir + " was made with another configuration (" + diff +
-                       "); choose another --out, or --overwrite to replace it");
-    }
-    for (const auto& e : fs::directory_iterator(dir))
-      if (e.path().filename().string().rfind("shard-", 0) == 0) fs::remove(e.path());
-    fs::remove(manifest_path);
-    old = OldManifest{};
-  }
-  clean_dir(p);
+  const std::map<std::string, std::string> old_errors = broadcast_errors(g, old.errors);
 
-  CacheWriteReport rep;
+  // Each rank checks its own shards (shard k: rank k % N); rank 0 records the
+  // job-wide state before any shard is rewritten.
+  std::vector<ShardCheck> checks(static_cast<size_t>(p.shards));
+  cache_ranks::RankTally mine = check_own_shards(p, images, old_errors, checks, g);
+  const cache_ranks::RankTally start = cache_ranks::merge(g, mine);
+  std::vector<bool> complete(static_cast<size_t>(p.shards), false);
+  for (int64_t k : start.complete) complete[static_cast<size_t>(k)] = true;
+  std::map<std::string, std::string> errors = start.errors;
+  if (g.is_main()) write_manifest(p, build_manifest(p, opt, images, errors, complete));
+  g.barrier();
+
+  CacheWriteReport rep = mine.counts;
   rep.images = static_cast<int64_t>(images.size());
   rep.shards = p.shards;
-  std::vector<bool> complete(static_cast<size_t>(p.shards), false);
-  std::vector<ShardCheck> checks(static_cast<size_t>(p.shards));
-  std::map<std::string, std::string> errors;
-  int64_t todo = 0;
-  for (int64_t k = 0; k < p.shards; ++k) {
-    ShardCheck& c = checks[static_cast<size_t>(k)];
-    try {
-      c = check_shard(p, k, images, old.errors);
-    } catch (const CacheError& e) {
-      throw CacheError("oracle cache " + dir + ": " + e.what());
-    }
-    rep.corrupt += c.corrupt;
-    complete[k] = c.all_kept();
-    if (complete[k]) ++rep.shards_reused;
-    const int64_t n = p.shard_count(k, rep.images);
-    rep.reused += c.kept();
-    todo += n - c.kept();
-    // Kept failed entries keep their reasons (check_shard keeps only those that have one).
-    for (int64_t j = 0; j < n && c.usable; ++j) {
-      const std::string& key = images[static_cast<size_t>(k * p.shard_size + j)].key;
-      const auto reason = old.errors.find(key);
-      if (c.keep[static_cast<size_t>(j)] && c.header.records[static_cast<size_t>(j)].status != 0 &&
-          reason != old.errors.end()) {
-        errors[key] = reason->second;
-        ++rep.failed;
-      }
-    }
-  }
-  write_manifest(p, build_manifest(p, opt, images, errors, complete));
-  if (todo > 0) {
+  if (g.size() > 1 && g.is_main() && opt.progress && start.todo > 0)
+    std::fprintf(stderr, "cache-oracle: %d ranks, %lld images to compute, %lld of them on rank 0 (the bar shows "
+                 "rank 0's share)\n", g.size(), static_cast<long long>(start.todo),
+                 static_cast<long long>(mine.todo));
+  if (mine.todo > 0) {
     const CacheImageLoader load = opt.load ? opt.load : default_cache_loader(cfg);
     std::unique_ptr<Progress> bar;
-    if (opt.progress) bar = std::make_unique<Progress>("cache-oracle " + info.name, todo);
+    if (opt.progress && g.is_main())
+      bar = std::make_unique<Progress>("cache-oracle " + info.name + (g.size() > 1 ? " (rank 0)" : ""), mine.todo);
     for (int64_t k = 0; k < p.shards; ++k) {
-      if (complete[k]) continue;
+      if (complete[k] || !cache_ranks::owns_shard(g, k)) continue;
       compute_shard(p, k, images, oracle, opt, load, bar.get(), rep, errors, checks[static_cast<size_t>(k)]);
       complete[k] = true;
       ++rep.shards_written;
-      write_manifest(p, build_manifest(p, opt, images, errors, complete));
+      if (g.is_main()) write_manifest(p, build_manifest(p, opt, images, errors, complete));
     }
     if (bar) bar->finish();
   }
+  if (g.size() > 1) {
+    // The job's result: every rank's counts and failed entries, then rank 0's final manifest.
+    mine.counts = rep;
+    mine.errors = own_errors(p, images, errors, g);
+    const cache_ranks::RankTally all = cache_ranks::merge(g, mine);
+    errors = all.errors;
+    rep = all.counts;
+    rep.images = static_cast<int64_t>(images.size());
+    rep.shards = p.shards;
+    if (g.is_main() && start.todo > 0) {
+      check_shards_visible(p, rep.images, g.size());
+      complete.assign(complete.size(), true);
+      write_manifest(p, build_manifest(p, opt, images, errors, complete));
+    }
+  }
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  if (rep.images > 0 && rep.failed == rep.images) {
+  if (rep.images > 0 && rep.failed == rep.images && g.is_main()) {
     const auto& [key, why] = *errors.begin();
     throw CacheError("oracle cache " + dir + ": all " + std::to_string(rep.images) + " images failed (the first, " +
                      key + ": " + why + "); no features are cached: check the dataset's images");

@@ -43,6 +43,12 @@ struct TrainOptions;
 // plan_teacher(opt) says (train/teacher_policy.h; the training source prints
 // its line), with oracle targets from opt.oracle_cache in cached mode. Throws naming the file on
 // a missing split, a stale or missing cache entry, or an image/cache size mismatch.
-std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training);
+// shard: a data-parallel rank's share (data/loader.h's shard_rank/shard_count;
+// --batch is the global batch). Only rank 0 prints.
+struct Shard {
+  int rank = 0, count = 1;
+};
+std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training,
+                                               Shard shard = {});
 
 }  // namespace auxft::train

@@ -26,11 +26,13 @@ class LoaderSource : public BatchSource {
   void start_epoch(int64_t epoch) override {
     loader_.start_epoch(epoch);
     served_ = 0;
+    if (loader_.options().shard_count > 1) order_ = loader_.epoch_order(epoch);
   }
   bool next(TrainBatch& b) override {
     if (served_ >= batches_per_epoch()) return false;
     data::Batch raw;
     if (!loader_.next(raw)) return false;
+    check_share(raw);
     ++served_;
     b.images = raw.images;
     b.oracle = raw.oracle;
@@ -43,13 +45,28 @@ class LoaderSource : public BatchSource {
   int64_t cap_ = 0;
 
  private:
+  // Data-parallel: the loader leaves out a batch with no readable image, which
+  // would put this rank one batch ahead of the others; stop instead.
+  void check_share(const data::Batch& raw) const {
+    const data::LoaderOptions& lo = loader_.options();
+    if (lo.shard_count == 1) return;
+    const int64_t share = lo.batch_size / lo.shard_count;
+    const size_t first = static_cast<size_t>(served_ * lo.batch_size + lo.shard_rank * share);
+    for (size_t i = first; i < first + static_cast<size_t>(share) && i < order_.size(); ++i)
+      if (order_[i] == raw.info.front().index) return;
+    throw std::runtime_error("train: rank " + std::to_string(lo.shard_rank) + ": no image of its share of batch " +
+                             std::to_string(served_ + 1) + " could be read (see the warnings above); "
+                             "data-parallel training needs a readable image per rank and batch");
+  }
   data::DataLoader loader_;
   int64_t served_ = 0;
+  std::vector<int64_t> order_;  // the epoch's global order (data-parallel only)
 };
 
 }  // namespace
 
-std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training) {
+std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training,
+                                               Shard shard) {
   const data::DataYaml yaml = data::DataYaml::load(opt.data);
   data::ScanOptions so;
   so.prefix = split;
@@ -61,11 +78,13 @@ std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const st
   lo.shuffle = training;
   lo.drop_last = training && opt.drop_last;  // the reference drops the last partial training batch
   lo.seed = opt.seed;
+  lo.shard_rank = shard.rank;
+  lo.shard_count = shard.count;
   lo.workers = util::checked_thread_count(opt.workers, "train: workers");  // not a silent narrowing
   const TeacherPlan plan = plan_teacher(opt);
   if (training) {
     lo.augment = plan.augment;
-    std::fprintf(stderr, "train: %s\n", plan.line.c_str());
+    if (shard.rank == 0) std::fprintf(stderr, "train: %s\n", plan.line.c_str());
   }
   data::OracleFn oracle;
   if (plan.mode == TeacherMode::cached) oracle = oracle::make_oracle_targets(opt.oracle_cache, *ds, split, opt.imgsz);

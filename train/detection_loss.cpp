@@ -141,6 +141,7 @@ DetectionLossResult detection_loss(const std::vector<Tensor>& maps, const std::v
   const double S = std::max(score_sum, 1.0);
   const int64_t nfg = static_cast<int64_t>(fg_index.size());
   res.num_foreground = nfg;
+  res.target_score_sum = score_sum;
 
   // Classification: BCE over every anchor and class, / S.
   Tensor ts = Tensor::from_vector(target_scores, {B, A, cfg.nc}, dt);

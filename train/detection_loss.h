@@ -33,6 +33,9 @@ struct DetectionLossResult {
   // The logged loss items (gains applied, not multiplied by B).
   double box = 0, cls = 0, dfl = 0;
   int64_t num_foreground = 0;
+  // The sum of the target scores; all three losses are divided by max(it, 1)
+  // (data-parallel training divides by the sum over the ranks instead).
+  double target_score_sum = 0;
 };
 
 // maps: the Detect head's train-mode outputs, one [B, 4*reg_max + nc, H_l, W_l]

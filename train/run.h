@@ -10,6 +10,8 @@
 #include <stdexcept>
 
 #include "core/autograd/grad_mode.h"
+#include "core/autograd/tape.h"
+#include "dist/process_group.h"
 #include "core/ops/ops.h"
 #include "util/progress.h"
 #include "data/yolo_dataset.h"
@@ -20,6 +22,7 @@
 #include "nn/yolo/yolov8_io.h"
 #include "train/batch_source.h"
 #include "train/checkpoint.h"
+#include "train/ddp_reducer.h"
 #include "train/ema.h"
 #include "train/metrics.h"
 #include "train/optimizer.h"
@@ -55,6 +58,9 @@ class BufferSnapshot {
   std::vector<Tensor> saved_;
 };
 
+// --bn-eval: every BatchNorm of the model in eval mode (train/ddp_run.cpp).
+void freeze_batch_norm(TrainingModel& m);
+
 class Run {
  public:
   Run(const TrainOptions& opt, TrainHooks hooks) : opt_(opt), hooks_(std::move(hooks)) {}
@@ -80,13 +86,25 @@ class Run {
   void ensure_best_exists();
   void resume();
   void train_epoch(int64_t epoch, EpochSummary& s);
-  NamedValues step(const TrainBatch& b, int64_t epoch, int64_t it);
+  // b: this rank's share of the global batch; null only for a data-parallel
+  // rank whose share is empty (it still takes part in the all-reduce).
+  NamedValues step(const TrainBatch* b, int64_t epoch, int64_t it);
+  NamedValues forward_backward(const TrainBatch& b, int64_t epoch, int64_t it);
+  // Data-parallel (train/ddp_run.cpp).
+  NamedValues ddp_forward_backward(const TrainBatch* b, int64_t epoch, int64_t it);
+  void resolve_run_dir();
+  void check_same_config();
+  void broadcast_state();
+  bool distributed() const { return world_.size() > 1; }
   [[noreturn]] void stop_on_non_finite_loss(double loss, const NamedValues& items, int64_t epoch, int64_t it);
   void roll_back_failed_step();
   void validate(EpochSummary& s);
 
   TrainOptions opt_;
   TrainHooks hooks_;
+  const dist::ProcessGroup& world_ = dist::world();
+  std::unique_ptr<GradientReducer> reducer_;  // data-parallel only
+  double backward_s_ = 0;                     // data-parallel: time in backward, for the summary
   fs::path dir_;
   data::DataYaml yaml_;
   TrainingModel model_;

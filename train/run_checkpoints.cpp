@@ -136,6 +136,7 @@ std::string Run::kept_checkpoint() const {
 // go to last.safetensors for inspection, with no state (nothing to resume).
 std::string Run::save_on_nan_stop() {
   if (saved_epoch_ > 0) return kept_checkpoint();
+  if (!world_.is_main()) return "rank 0 saves what it can";
   const std::string bad = first_non_finite(model_file_tensors());
   if (!bad.empty()) return "nothing saved ('" + bad + "' holds NaN or Inf, no epoch completed)";
   const fs::path last = weights_file("last.safetensors");

@@ -5,6 +5,7 @@
 
 #include <optional>
 
+#include "train/ddp_config.h"
 #include "train/run.h"
 
 namespace auxft::train {
@@ -182,20 +183,24 @@ void BufferSnapshot::restore() {
 // One optimizer step, as llm.c's: zero the gradients, forward and loss,
 // backward, (all-reduce), clip, update, EMA. Returns the logged loss items;
 // a non-finite loss stops the run before anything is updated.
-NamedValues Run::step(const TrainBatch& b, int64_t epoch, int64_t it) {
+NamedValues Run::step(const TrainBatch* b, int64_t epoch, int64_t it) {
   optim_->zero_grad();
   if (saved_epoch_ == 0) bn_before_step_.take(model_.yolo->named_buffers());  // the forward updates them
+  const NamedValues items = distributed() ? ddp_forward_backward(b, epoch, it) : forward_backward(*b, epoch, it);
+  if (opt_.grad_clip > 0) clip_grad_norm(params_, opt_.grad_clip);
+  sched_.apply(*optim_, step_);
+  optim_->step();
+  ++step_;
+  ema_->update(model_.yolo->state_dict(), step_);  // every rank: the same weights give the same shadow
+  return items;
+}
+
+NamedValues Run::forward_backward(const TrainBatch& b, int64_t epoch, int64_t it) {
   ModelLoss loss = model_.loss(b);
   double value = loss.total.item();
   if (hooks_.on_loss) hooks_.on_loss(epoch, it, value);
   if (!std::isfinite(value)) stop_on_non_finite_loss(value, loss.items, epoch, it);
   loss.total.backward();
-  // The all-reduce of the gradients across workers goes here (issue 13).
-  if (opt_.grad_clip > 0) clip_grad_norm(params_, opt_.grad_clip);
-  sched_.apply(*optim_, step_);
-  optim_->step();
-  ++step_;
-  ema_->update(model_.yolo->state_dict(), step_);
   return loss.items;
 }
 
@@ -218,15 +223,19 @@ void Run::roll_back_failed_step() {
 
 void Run::train_epoch(int64_t epoch, EpochSummary& s) {
   set_training_mode(train_only_, model_);
+  if (opt_.bn_eval) freeze_batch_norm(model_);
   train_src_->start_epoch(epoch);
   const int64_t nb = train_src_->batches_per_epoch();
   char label[64];
   std::snprintf(label, sizeof label, "%lld/%lld", static_cast<long long>(epoch + 1), static_cast<long long>(opt_.epochs));
-  Progress bar(label, nb);
+  Progress bar(label, nb, "", world_.is_main() ? stderr : nullptr);
   RunningMeans means(model_.loss_names());
   TrainBatch b;
-  for (int64_t it = 0; it < nb && train_src_->next(b); ++it) {
-    means.add(step(b, epoch, it));
+  for (int64_t it = 0; it < nb; ++it) {
+    // Data-parallel: every rank takes all nb steps; one whose share ran out (the last partial batch) joins empty.
+    const bool have = train_src_->next(b);
+    if (!have && !distributed()) break;
+    means.add(step(have ? &b : nullptr, epoch, it));
     if (hooks_.on_batch_end) hooks_.on_batch_end(epoch, it, params_);
     bar.set_postfix(progress_postfix(means.values()));
     bar.update(it + 1);
@@ -287,33 +296,38 @@ TrainResult Run::go() {
   yaml_ = data::DataYaml::load(opt_.data);
   if (yaml_.names.empty()) throw std::runtime_error(opt_.data + ": no class names");
   resolve_teacher_options(opt_);  // online or cached teacher; --oracle from the cache (train/teacher_policy.h)
-  dir_ = opt_.resume ? fs::path(opt_.out) : util::increment_run_dir(opt_.out, opt_.exist_ok);
-  opt_.out = dir_.string();
-  fs::create_directories(dir_ / "weights");
-  remove_stale_temp_files();
+  check_global_batch(opt_.batch, world_.size());
+  resolve_run_dir();
+  if (world_.is_main()) {
+    fs::create_directories(dir_ / "weights");
+    remove_stale_temp_files();
+  }
   build_model();
-  train_src_ = make_batch_source(opt_, "train", true);
+  train_src_ = make_batch_source(opt_, "train", true, {world_.rank(), world_.size()});
+  check_same_config();
   if (train_src_->batches_per_epoch() == 0)
     throw std::runtime_error(opt_.data + ": split 'train' has " + std::to_string(train_src_->images()) +
                              " images, fewer than --batch " + std::to_string(opt_.batch) +
                              ": the reference's drop_last leaves no training batch (use a smaller --batch or "
                              "--no-drop-last)");
-  val_src_ = make_batch_source(opt_, yaml_.has_split("val") ? "val" : "train", false);
+  if (world_.is_main()) val_src_ = make_batch_source(opt_, yaml_.has_split("val") ? "val" : "train", false);
   optim_ = make_optimizer(opt_.optimizer, make_groups(model_, opt_));
   params_ = all_params(*optim_);
   sched_ = WarmupCosine{opt_.warmup_iters, opt_.epochs * train_src_->batches_per_epoch(), 1e-6};
   ema_ = make_ema(opt_.ema, model_.yolo->state_dict(), ema_scope(train_only_, model_));
-  if (train_only_ != TrainOnly::all) std::fprintf(stderr, "%s\n", describe(train_only_, model_).c_str());
+  const bool main = world_.is_main();  // rank 0 alone validates and writes (results, plots, checkpoints)
+  if (main && train_only_ != TrainOnly::all) std::fprintf(stderr, "%s\n", describe(train_only_, model_).c_str());
 
   ResultsCsv csv(dir_ / "results.csv", results_columns());
-  if (opt_.resume) {
+  if (main && opt_.resume) {
     resume();
     csv.load_existing();
     csv.truncate_after_epoch(static_cast<double>(start_epoch_));
-  } else {
+  } else if (main) {
     write_args_yaml((dir_ / "args.yaml").string(), opt_);
   }
-  std::fprintf(stderr, "train: %s, %lld parameters; %lld train images, %lld batches/epoch; logging to %s\n",
+  broadcast_state();  // data-parallel: rank 0's model, EMA, optimizer state and counters everywhere
+  if (main) std::fprintf(stderr, "train: %s, %lld parameters; %lld train images, %lld batches/epoch; logging to %s\n",
                model_.yolo->arch().c_str(), static_cast<long long>(model_.yolo->num_parameters()),
                static_cast<long long>(train_src_->images()), static_cast<long long>(train_src_->batches_per_epoch()),
                dir_.string().c_str());
@@ -328,6 +342,10 @@ TrainResult Run::go() {
     train_epoch(epoch, s);
     require_finite_state(epoch);  // a finite loss does not make the last step's weights finite
     const bool validated = (epoch + 1) % std::max<int64_t>(opt_.val_period, 1) == 0 || epoch + 1 == opt_.epochs;
+    if (!main) {  // the other ranks go on with the next epoch; its first all-reduce waits for rank 0
+      result.epochs.push_back(s);
+      continue;
+    }
     if (validated) {
       validate(s);
     } else {  // not measured this epoch: NaN in results.csv, skipped by the plot
@@ -347,7 +365,10 @@ TrainResult Run::go() {
     save_checkpoint(epoch + 1, improved);
     result.epochs.push_back(s);
   }
+  if (!main) return result;
   ensure_best_exists();
+  if (reducer_) std::fprintf(stderr, "%s; backward %.1f ms per step\n", reducer_->summary().c_str(),
+                             1e3 * backward_s_ / static_cast<double>(std::max<int64_t>(reducer_->stats().steps, 1)));
   std::fprintf(stderr, "train: %lld epochs done; results saved to %s (results.csv, results.png, weights/)\n",
                static_cast<long long>(opt_.epochs - start_epoch_), dir_.string().c_str());
   return result;

@@ -49,6 +49,8 @@ ModelLoss TrainingModel::loss(const TrainBatch& b) {
   const double B = static_cast<double>(b.images.size(0));
   ModelLoss loss;
   loss.total = det.total * (1.0 / B);  // the reference back-propagates yo / batch_per_gpu
+  loss.detection = loss.total;
+  loss.target_score_sum = det.target_score_sum;
   double distill = 0;
   if (translator) {
     const Tensor O = oracle_targets(b, true);

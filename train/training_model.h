@@ -28,6 +28,10 @@ using NamedValues = std::vector<std::pair<std::string, double>>;
 struct ModelLoss {
   Tensor total;       // the tensor to back-propagate
   NamedValues items;  // the logged values, named and ordered as loss_names()
+  // The detection part of total and its target-score sum (DetectionLossResult),
+  // for data-parallel training's global normalisation (train/ddp_step.cpp).
+  Tensor detection;
+  double target_score_sum = 0;
 };
 
 // One validation batch.

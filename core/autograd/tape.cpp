@@ -15,7 +15,13 @@ namespace auxft {
 namespace {
 thread_local bool g_grad_enabled = true;
 thread_local std::string g_module_path;
+thread_local GradReadyHook g_grad_ready;
 }  // namespace
+
+GradReadyHookGuard::GradReadyHookGuard(GradReadyHook hook) : previous_(std::move(g_grad_ready)) {
+  g_grad_ready = std::move(hook);
+}
+GradReadyHookGuard::~GradReadyHookGuard() { g_grad_ready = std::move(previous_); }
 
 bool grad_enabled() { return g_grad_enabled; }
 void set_grad_enabled(bool on) { g_grad_enabled = on; }
@@ -116,6 +122,15 @@ std::vector<std::shared_ptr<Node>> backward_order(const std::vector<std::shared_
   return order;
 }
 
+// How many edges of the ordered nodes point at each leaf (for GradReadyHook).
+std::unordered_map<TensorImpl*, int> count_leaf_consumers(const std::vector<std::shared_ptr<Node>>& order) {
+  std::unordered_map<TensorImpl*, int> consumers;
+  for (const auto& n : order)
+    for (const InputMeta& in : n->inputs)
+      if (in.edge.leaf) ++consumers[in.edge.leaf.get()];
+  return consumers;
+}
+
 Tensor& grad_slot_for(const InputMeta& in, Tensor& scratch) {
   if (in.edge.fn) {
     Tensor& g = in.edge.fn->out_grads.at(in.edge.output_nr);
@@ -171,6 +186,8 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& d
                    n->name(), op_file(n->op));
   }
   for (auto& n : order) n->out_grads.assign(n->output_shapes.size(), Tensor());
+  std::unordered_map<TensorImpl*, int> leaf_consumers;
+  if (g_grad_ready) leaf_consumers = count_leaf_consumers(order);
   for (size_t k = 0, j = 0; k < roots.size(); ++k) {
     if (roots[k].is_leaf()) continue;
     Tensor& slot = root_fns[j]->out_grads[roots[k].impl().output_nr];
@@ -191,6 +208,9 @@ void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& d
         if (n->inputs[i].needs_grad()) dinp[i] = grad_slot_for(n->inputs[i], scratch[i]);
       n->backward(n->out_grads, dinp);
     }
+    if (g_grad_ready)
+      for (const InputMeta& in : n->inputs)
+        if (in.edge.leaf && --leaf_consumers[in.edge.leaf.get()] == 0) g_grad_ready(*in.edge.leaf);
     // Free this node's part of the graph right away.
     n->out_grads.clear();
     n->release_saved();

@@ -17,6 +17,7 @@
 //   (no gradient reached that output), which means zero.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -81,6 +82,24 @@ void run_backward(const Tensor& root, const Tensor& dout);
 // Several roots at once (as torch.autograd.backward(tensors, grad_tensors)):
 // the gradient of sum_k dot(roots[k], douts[k]).
 void run_backward(const std::vector<Tensor>& roots, const std::vector<Tensor>& douts);
+
+// Called by run_backward on this thread with each leaf that requires grad as
+// soon as its gradient is final (every node of the graph that consumes it has
+// run; its .grad may be undefined when no gradient reached it), while the rest
+// of the backward pass is still to run. For data-parallel training, which
+// starts reducing finished gradients while backward goes on (train/ddp_reducer.h).
+// Installed for the guard's lifetime; without one nothing is counted.
+using GradReadyHook = std::function<void(TensorImpl& leaf)>;
+class GradReadyHookGuard {
+ public:
+  explicit GradReadyHookGuard(GradReadyHook hook);
+  ~GradReadyHookGuard();
+  GradReadyHookGuard(const GradReadyHookGuard&) = delete;
+  GradReadyHookGuard& operator=(const GradReadyHookGuard&) = delete;
+
+ private:
+  GradReadyHook previous_;
+};
 
 // Names the module in whose forward nodes are created (for tape dumps and
 // errors): ModuleScope s("model.2.cv1"); nests with '.'.

@@ -10,16 +10,19 @@
 // beta == 0 overwrites C without reading it (C may hold NaN garbage).
 // K == 0 gives C = beta * C.
 //
-// Backend: Eigen 3.4's blocked GEMM through Eigen::Map views of the buffers
-// (no copies into Eigen types). Measured against OpenBLAS (Haswell kernels,
-// OPENBLAS_CORETYPE) on this machine's Zen 5 cores, Eigen with -march=native
-// is faster at 1 thread (~125 vs ~95 GFLOP/s sgemm 1024^3) and, with the
-// splitting below, at 2 threads (236 vs 180) and on every conv GEMM shape
-// measured; see docs/performance.md.
+// Backend: float runs our own AVX-512 kernel (gemm_f32_avx512.h: packed
+// panels, 8 x 48 register tile) where the build has AVX-512F, 1.2-1.8x
+// Eigen's speed on the conv and DINOv2 shapes; double (the gradchecks) and
+// builds without AVX-512 run Eigen 3.4's blocked GEMM through Eigen::Map
+// views of the buffers (no copies into Eigen types). Eigen with
+// -march=native beat OpenBLAS pinned to its Haswell kernels on every shape
+// measured (~125 vs ~95 GFLOP/s sgemm 1024^3 on 1 thread); see
+// docs/performance.md.
 //
 // Threading: outside an OpenMP parallel region and when the product is big
-// enough, gemm() splits C into one block of columns (or of rows, when C is
-// tall) per thread and runs Eigen's single-threaded kernel on each block.
+// enough, gemm() splits C into one block of columns or of rows per thread
+// (whichever leaves the busiest thread fewer padded 8 x 48 tiles) and runs
+// the single-threaded kernel on each block; each block packs its own panels.
 // Eigen's own threading is never used: its split of small-M / large-N
 // products was measured to be poor (64x7056x128 on 2 threads: 124 GFLOP/s
 // against 199 with this split; table in docs/performance.md).
@@ -35,6 +38,18 @@ namespace auxft {
 template <typename T>
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, T alpha, const T* A,
           int64_t lda, const T* B, int64_t ldb, T beta, T* C, int64_t ldc);
+
+// The single-thread kernel under gemm<float>'s thread split. automatic is
+// what gemm<float> uses (see gemm.cpp for the measured rule); eigen and
+// avx512 force one, for benches and tests (avx512 runs Eigen on a build
+// without AVX-512).
+enum class GemmF32Kernel { automatic, eigen, avx512 };
+void gemm_f32_using(GemmF32Kernel kernel, bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K,
+                    float alpha, const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
+                    int64_t ldc);
+
+// "AVX-512" or "Eigen": the kernel automatic picks for this product.
+const char* gemm_f32_kernel_name(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K);
 
 // "Eigen 3.4.0, own thread split": for benchmark and log headers.
 const char* gemm_backend_name();

@@ -23,74 +23,90 @@ struct Vec64 {
 // stays where it was: the YOLOv8 parity vs torch float32 measured it).
 constexpr int64_t kKBlock = 64;
 
-// One column step of C's row c (n <= 2L columns valid) to/from two vectors.
-template <typename T, typename V, int64_t L>
-void load_step(const T* c, int64_t n, V& v0, V& v1) {
-  if (n == 2 * L) {  // fixed-size copies: inlined as vector loads (a variable one is a libc call)
-    std::memcpy(&v0, c, sizeof(V));
-    std::memcpy(&v1, c + L, sizeof(V));
+// One column step of C's row c (n <= NV*L columns valid) to/from NV vectors.
+template <typename T, typename V, int64_t L, int NV>
+void load_step(const T* c, int64_t n, V* v) {
+  if (n == NV * L) {  // fixed-size copies: inlined as vector loads (a variable one is a libc call)
+    for (int i = 0; i < NV; ++i) std::memcpy(&v[i], c + i * L, sizeof(V));
     return;
   }
-  T tmp[2 * L] = {};
+  T tmp[NV * L] = {};
   std::memcpy(tmp, c, static_cast<size_t>(n) * sizeof(T));
-  std::memcpy(&v0, tmp, sizeof(V));
-  std::memcpy(&v1, tmp + L, sizeof(V));
+  for (int i = 0; i < NV; ++i) std::memcpy(&v[i], tmp + i * L, sizeof(V));
 }
-template <typename T, typename V, int64_t L>
-void store_step(const V& v0, const V& v1, int64_t n, T* c) {
-  if (n == 2 * L) {
-    std::memcpy(c, &v0, sizeof(V));
-    std::memcpy(c + L, &v1, sizeof(V));
+template <typename T, typename V, int64_t L, int NV>
+void store_step(const V* v, int64_t n, T* c) {
+  if (n == NV * L) {
+    for (int i = 0; i < NV; ++i) std::memcpy(c + i * L, &v[i], sizeof(V));
     return;
   }
-  T tmp[2 * L];  // the last, partial column step
-  std::memcpy(tmp, &v0, sizeof(V));
-  std::memcpy(tmp + L, &v1, sizeof(V));
+  T tmp[NV * L];  // the last, partial column step
+  for (int i = 0; i < NV; ++i) std::memcpy(tmp + i * L, &v[i], sizeof(V));
   std::memcpy(c, tmp, static_cast<size_t>(n) * sizeof(T));
 }
 
-// Rows [0, MR) of C: for every step of 2 vectors of columns, MR x 2
-// accumulators live in registers across a block of K (MR = 8: 16 of
-// AVX-512's 32), each k costing 2 loads of B, MR broadcasts of A, 2 MR FMAs.
+// Rows [0, MR) x columns [j, j + n) of C, n <= NV vectors: MR x NV
+// accumulators live in registers across a block of K (8 x 3 = 24 of
+// AVX-512's 32), each k costing NV loads of B, MR broadcasts of A, MR NV
+// FMAs. The running totals (bias, C, finished K blocks) are touched once per
+// block and may live in memory.
+template <typename T, int MR, int NV>
+void column_step(int64_t j, int64_t n, int64_t K, const T* A, int64_t lda, const T* const* B, const T* bias, T* C,
+                 int64_t ldc, bool accumulate) {
+  using V = typename Vec64<T>::type;
+  constexpr int64_t L = Vec64<T>::kLanes;
+  V tot[MR][NV];  // (C +) bias + the finished K blocks
+  for (int r = 0; r < MR; ++r) {
+    const V start = (bias ? bias[r] : T(0)) - V{};  // a broadcast (x - 0 folds away; 0 + x would not)
+    for (int i = 0; i < NV; ++i) tot[r][i] = start;
+    if (accumulate) {
+      V c[NV];
+      load_step<T, V, L, NV>(C + r * ldc + j, n, c);
+      for (int i = 0; i < NV; ++i) tot[r][i] += c[i];
+    }
+  }
+  for (int64_t k0 = 0; k0 < K; k0 += kKBlock) {
+    V acc[MR][NV];
+    for (int r = 0; r < MR; ++r)
+      for (int i = 0; i < NV; ++i) acc[r][i] = V{};
+    const int64_t k1 = std::min(K, k0 + kKBlock);
+    for (int64_t k = k0; k < k1; ++k) {
+      const T* bk = B[k] + j;
+      V b[NV];
+      for (int i = 0; i < NV; ++i) std::memcpy(&b[i], bk + i * L, sizeof(V));
+      for (int r = 0; r < MR; ++r) {
+        const V a = A[r * lda + k] - V{};
+        for (int i = 0; i < NV; ++i) acc[r][i] += a * b[i];
+      }
+    }
+    for (int r = 0; r < MR; ++r)
+      for (int i = 0; i < NV; ++i) tot[r][i] += acc[r][i];
+  }
+  for (int r = 0; r < MR; ++r) store_step<T, V, L, NV>(tot[r], n, C + r * ldc + j);
+}
+
+// Vectors in the next column step when `vectors` remain: 2, one step of 3
+// where the count is odd (1 alone), so that a row is covered by whole
+// vectors with < 1 vector of padding (steps of 2 only waste a vector on the
+// 42-wide rows: a quarter of the FMAs). 2-vector steps measured a little
+// faster than 3 on the stem (K = 27), where the totals outside the registers
+// cost most; the same on the others (docs/performance.md).
+constexpr int64_t vectors_in_step(int64_t vectors) { return vectors == 1 ? 1 : vectors % 2 ? 3 : 2; }
+
+// Rows [0, MR) of C, all N columns.
 template <typename T, int MR>
 void row_block(int64_t N, int64_t K, const T* A, int64_t lda, const T* const* B, const T* bias, T* C, int64_t ldc,
                bool accumulate) {
-  using V = typename Vec64<T>::type;
   constexpr int64_t L = Vec64<T>::kLanes;
-  for (int64_t j = 0; j < N; j += 2 * L) {
-    const int64_t n = std::min(2 * L, N - j);
-    V tot0[MR], tot1[MR];  // (C +) bias + the finished K blocks
-    for (int r = 0; r < MR; ++r) {
-      tot0[r] = (bias ? bias[r] : T(0)) - V{};  // a broadcast (x - 0 folds away; 0 + x would not)
-      tot1[r] = tot0[r];
-      if (accumulate) {
-        V c0, c1;
-        load_step<T, V, L>(C + r * ldc + j, n, c0, c1);
-        tot0[r] += c0;
-        tot1[r] += c1;
-      }
-    }
-    for (int64_t k0 = 0; k0 < K; k0 += kKBlock) {
-      V acc0[MR], acc1[MR];
-      for (int r = 0; r < MR; ++r) acc0[r] = acc1[r] = V{};
-      const int64_t k1 = std::min(K, k0 + kKBlock);
-      for (int64_t k = k0; k < k1; ++k) {
-        const T* bk = B[k] + j;
-        V b0, b1;
-        std::memcpy(&b0, bk, sizeof(V));
-        std::memcpy(&b1, bk + L, sizeof(V));
-        for (int r = 0; r < MR; ++r) {
-          const V a = A[r * lda + k] - V{};
-          acc0[r] += a * b0;
-          acc1[r] += a * b1;
-        }
-      }
-      for (int r = 0; r < MR; ++r) {
-        tot0[r] += acc0[r];
-        tot1[r] += acc1[r];
-      }
-    }
-    for (int r = 0; r < MR; ++r) store_step<T, V, L>(tot0[r], tot1[r], n, C + r * ldc + j);
+  for (int64_t j = 0; j < N;) {
+    const int64_t nv = vectors_in_step((N - j + L - 1) / L), n = std::min(nv * L, N - j);
+    if (nv == 3)
+      column_step<T, MR, 3>(j, n, K, A, lda, B, bias, C, ldc, accumulate);
+    else if (nv == 2)
+      column_step<T, MR, 2>(j, n, K, A, lda, B, bias, C, ldc, accumulate);
+    else
+      column_step<T, MR, 1>(j, n, K, A, lda, B, bias, C, ldc, accumulate);
+    j += nv * L;
   }
 }
 

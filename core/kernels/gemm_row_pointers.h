@@ -7,9 +7,10 @@
 // more; for the RGB stem (K = 27, M = 16) those copies cost more than the
 // multiply (34-38% of sgemm measured), and on every 3x3 YOLOv8n layer this
 // kernel over shifted rows measured faster (docs/performance.md). It holds
-// 8 rows x 2 vectors of C in 16 registers over the whole K loop: per k, 2
-// loads of B, 8 broadcasts of A, 16 FMAs; the bias starts the accumulators,
-// so C is written exactly once.
+// 8 rows x 2 vectors of C in 16 registers over a block of K (per k, 2 loads
+// of B, 8 broadcasts of A, 16 FMAs), 8 x 3 in 24 for one step of a row with
+// an odd number of vectors; the bias starts the running totals, so C is
+// written exactly once.
 //
 // Layout (row-major, leading dimensions as in gemm.h):
 //   A: M x K, lda >= K.  C: M x N, ldc >= N.
@@ -17,8 +18,8 @@
 //   bias: M values or null (then 0). accumulate == false: C is overwritten,
 //   never read; true: C += A B + bias.
 // Every B row must be readable up to column gemm_row_pointers_padded<T>(N) - 1
-// (the caller pads its buffers): the last column step is loaded whole and
-// only its first N columns are stored.
+// (the caller pads its buffers): the last vector is loaded whole and only
+// its first N columns are stored.
 // Serial: callers parallelise over independent blocks of C.
 // Portable: GCC vector extensions (64-byte vectors), AVX-512 under
 // -march=native, narrower units elsewhere.
@@ -28,13 +29,14 @@
 
 namespace auxft {
 
-// Columns of C per step: two 64-byte vectors (32 floats, 16 doubles).
+// Columns of C per vector: one 64-byte vector (16 floats, 8 doubles); a row
+// is covered by column steps of 1-3 whole vectors.
 template <typename T>
 constexpr int64_t gemm_row_pointers_step() {
-  return 2 * static_cast<int64_t>(64 / sizeof(T));
+  return static_cast<int64_t>(64 / sizeof(T));
 }
 
-// n rounded up to whole column steps: how far every B row is read.
+// n rounded up to whole vectors: how far every B row is read.
 template <typename T>
 constexpr int64_t gemm_row_pointers_padded(int64_t n) {
   return (n + gemm_row_pointers_step<T>() - 1) / gemm_row_pointers_step<T>() * gemm_row_pointers_step<T>();

@@ -10,10 +10,9 @@
 //
 // SiLU runs after every conv of YOLOv8 (~1e8 elements per training step), so
 // these loops are flat, parallel and written to vectorise. sigmoid never
-// overflows: with e = exp(-|x|) in (0, 1], s = 1/(1+e) for x >= 0 and
-// e/(1+e) for x < 0. In float, exp goes through exp_nonpos_f32 (exp_f32.h; glibc's
-// expf is scalar, ~5x slower here); double keeps std::exp, since double is the
-// gradcheck and reference path. silu saves only x (its input, usually already
+// overflows (core/kernels/stable_sigmoid.h). YOLOv8's Conv blocks call the
+// fused batch_norm_silu instead (core/ops/batch_norm_silu.cpp); this silu
+// serves the other callers. silu saves only x (its input, usually already
 // alive as the BN output) and recomputes s in backward instead of keeping a
 // second activation-sized buffer; sigmoid and relu save their output, which
 // the next layer keeps anyway.
@@ -22,27 +21,13 @@
 #include <cstdint>
 
 #include "core/autograd/tape.h"
-#include "core/kernels/exp_f32.h"
 #include "core/kernels/gelu_f32.h"
 #include "core/kernels/parallel.h"
+#include "core/kernels/stable_sigmoid.h"
 #include "core/ops/ops.h"
 
 namespace auxft {
 namespace {
-
-// exp(-|x|), in (0, 1]: the only exponential the stable sigmoid needs.
-// Overloaded rather than templated so float takes the vectorisable path.
-inline float exp_neg_abs(float x) { return exp_nonpos_f32(-std::fabs(x)); }
-inline double exp_neg_abs(double x) { return std::exp(-std::fabs(x)); }
-
-// sigmoid(x) with e = exp(-|x|): 1/(1+e) for x >= 0, e/(1+e) = 1/(1+e^-x)
-// for x < 0. Never forms exp(+|x|), which overflows for |x| > 88 (float).
-template <typename T>
-inline T stable_sigmoid(T x) {
-  const T e = exp_neg_abs(x);
-  const T r = T(1) / (T(1) + e);
-  return x >= T(0) ? r : e * r;
-}
 
 // ---- raw kernels: contiguous arrays of n elements ----------------------
 // Shapes: out, x, y, dout, dx all (n). Each parallel_for block owns a

@@ -19,44 +19,24 @@
 // Shapes: x, out (N,C,H,W); weight, bias, running_mean, running_var (C); any of
 // weight/bias may be undefined (= 1 / 0).
 //
-// Hot path (after every conv in YOLOv8): one parallel_for over channels; each
-// channel accumulates its statistics in double in one pass over its N planes
-// (shifted sums, see channel_stats) and normalises them right after, while the
-// planes are still in cache. Per-channel order is fixed, so results do not
-// depend on the thread count.
+// Hot path: one parallel_for over channels; each channel accumulates its
+// statistics in double in one pass over its N planes (shifted sums in lane
+// partials, bn::channel_stats in batch_norm_common.h) and normalises them
+// right after, while the planes are still in cache. Per-channel order is
+// fixed, so results do not depend on the thread count. YOLOv8's Conv blocks
+// use the fused batch_norm_silu (batch_norm_silu.cpp), same numerics.
 #include <cmath>
 #include <vector>
 
 #include "core/autograd/tape.h"
 #include "core/kernels/parallel.h"
+#include "core/ops/batch_norm_common.h"
 #include "core/ops/ops.h"
 
 namespace auxft {
 namespace {
 
 constexpr const char* kOp = "batch_norm2d";
-
-// Mean and biased variance of channel c of x (N,C,HW), in double. The sums are
-// taken of (x - K) with K the channel's first element ("shifted data"
-// algorithm): one pass like sum/sum-of-squares, but without its catastrophic
-// cancellation when |mean| >> std (exact for constant channels).
-template <typename T>
-void channel_stats(const T* x, int64_t N, int64_t C, int64_t HW, int64_t c, double& mean, double& var) {
-  const double K = static_cast<double>(x[c * HW]);
-  double s1 = 0.0, s2 = 0.0;
-  for (int64_t n = 0; n < N; ++n) {
-    const T* p = x + (n * C + c) * HW;
-    for (int64_t i = 0; i < HW; ++i) {
-      const double d = static_cast<double>(p[i]) - K;
-      s1 += d;
-      s2 += d * d;
-    }
-  }
-  const double M = static_cast<double>(N * HW);
-  const double dm = s1 / M;
-  mean = K + dm;
-  var = std::max(0.0, s2 / M - dm * dm);
-}
 
 // out[n,c,:] = (x[n,c,:] - mean_c) * scale_c + shift_c, scale_c = w_c * rstd_c, shift_c = b_c.
 template <typename T>
@@ -78,7 +58,7 @@ void batch_norm2d_forward(T* out, double* mean, double* var, double* rstd, const
   parallel_for(C, 4 * N * HW, [&](int64_t lo, int64_t hi) {
     for (int64_t c = lo; c < hi; ++c) {
       if (training) {
-        channel_stats(x, N, C, HW, c, mean[c], var[c]);
+        bn::channel_stats(x, N, C, HW, c, mean[c], var[c]);
         rstd[c] = 1.0 / std::sqrt(var[c] + eps);
       }
       const double wc = w ? static_cast<double>(w[c]) : 1.0;
@@ -97,15 +77,17 @@ void batch_norm2d_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const
   const double M = static_cast<double>(N * HW);
   parallel_for(C, 6 * N * HW, [&](int64_t lo, int64_t hi) {
     for (int64_t c = lo; c < hi; ++c) {
-      double sum_g = 0.0, sum_gxm = 0.0;  // sum(dout), sum(dout * (x - mean))
+      bn::LaneSums sums;  // a: sum(dout), b: sum(dout * (x - mean))
+      const double mc = mean[c];
       for (int64_t n = 0; n < N; ++n) {
         const T* g = dout + (n * C + c) * HW;
         const T* p = x + (n * C + c) * HW;
-        for (int64_t i = 0; i < HW; ++i) {
-          sum_g += static_cast<double>(g[i]);
-          sum_gxm += static_cast<double>(g[i]) * (static_cast<double>(p[i]) - mean[c]);
-        }
+        bn::for_each_lane(HW, [&](int64_t i, int l) {
+          sums.a[l] += static_cast<double>(g[i]);
+          sums.b[l] += static_cast<double>(g[i]) * (static_cast<double>(p[i]) - mc);
+        });
       }
+      const double sum_g = sums.total_a(), sum_gxm = sums.total_b();
       if (db) db[c] += static_cast<T>(sum_g);
       if (dw) dw[c] += static_cast<T>(sum_gxm * rstd[c]);
       if (!dx) continue;
@@ -118,8 +100,7 @@ void batch_norm2d_backward(T* dx, T* dw, T* db, const T* dout, const T* x, const
         const T* p = x + (n * C + c) * HW;
         T* d = dx + (n * C + c) * HW;
         for (int64_t i = 0; i < HW; ++i)
-          d[i] += static_cast<T>(
-              k * (static_cast<double>(g[i]) - a - (static_cast<double>(p[i]) - mean[c]) * bcoef));
+          d[i] += static_cast<T>(k * (static_cast<double>(g[i]) - a - (static_cast<double>(p[i]) - mc) * bcoef));
       }
     }
   });
@@ -153,31 +134,6 @@ struct BatchNorm2dNode : Node {
   }
 };
 
-// Values of a (C) tensor (any strides) as doubles; empty when undefined.
-std::vector<double> channel_values(const Tensor& t) { return t.defined() ? t.to_vector() : std::vector<double>{}; }
-
-// A per-channel tensor must be (C) with x's dtype; undefined is allowed.
-void check_channel_tensor(const Tensor& t, const char* what, const Tensor& x) {
-  if (!t.defined()) return;
-  if (t.dim() != 1 || t.shape()[0] != x.shape()[1])
-    shape_error(kOp, std::string(what) + " has shape " + shape_str(t.shape()) + ", expected [" +
-                         std::to_string(x.shape()[1]) + "] for x " + shape_str(x.shape()));
-  if (t.dtype() != x.dtype())
-    shape_error(kOp, std::string(what) + " is " + dtype_name(t.dtype()) + " " + shape_str(t.shape()) +
-                         " but x is " + dtype_name(x.dtype()) + " " + shape_str(x.shape()));
-}
-
-// running = (1 - momentum) * running + momentum * batch, through r's strides.
-template <typename T>
-void update_running(const Tensor& r, const std::vector<double>& batch, double momentum) {
-  T* p = r.data<T>();
-  const int64_t st = r.strides()[0];
-  for (size_t c = 0; c < batch.size(); ++c) {
-    T& v = p[static_cast<int64_t>(c) * st];
-    v = static_cast<T>((1.0 - momentum) * static_cast<double>(v) + momentum * batch[c]);
-  }
-}
-
 }  // namespace
 
 // Requires: x (N,C,H,W) floating; weight, bias, running_* (C) of x's dtype or
@@ -187,55 +143,24 @@ void update_running(const Tensor& r, const std::vector<double>& batch, double mo
 Tensor batch_norm2d(const Tensor& x_in, const Tensor& weight, const Tensor& bias,
                     const Tensor& running_mean, const Tensor& running_var, bool training,
                     double momentum, double eps) {
-  if (x_in.dim() != 4) shape_error(kOp, "x must be (N,C,H,W), got " + shape_str(x_in.shape()));
-  check_channel_tensor(weight, "weight", x_in);
-  check_channel_tensor(bias, "bias", x_in);
-  check_channel_tensor(running_mean, "running_mean", x_in);
-  check_channel_tensor(running_var, "running_var", x_in);
-  if (!(eps >= 0.0)) shape_error(kOp, "eps must be >= 0, got " + std::to_string(eps));
-  const Shape& s = x_in.shape();
-  const int64_t N = s[0], C = s[1], HW = s[2] * s[3];
-  // The unbiased running variance divides by M - 1 (torch raises here too).
-  if (training && N * HW <= 1)
-    shape_error(kOp, "expected more than 1 value per channel when training, got x " + shape_str(s));
-  if (!training && (!running_mean.defined() || !running_var.defined()))
-    shape_error(kOp, "eval mode needs running_mean and running_var (x " + shape_str(s) + ")");
-
-  const Tensor x = x_in.is_contiguous() ? x_in : x_in.contiguous_copy();
-  const Tensor w = weight.defined() && !weight.is_contiguous() ? weight.contiguous_copy() : weight;
-  const Tensor b = bias.defined() && !bias.is_contiguous() ? bias.contiguous_copy() : bias;
-  // Per-channel statistics in double: from the batch (filled by the kernel)
-  // in training, from the running buffers in eval, read once here so the
-  // node keeps the values this forward used.
-  std::vector<double> mean(C), var(C), rstd(C);
-  if (!training) {
-    mean = channel_values(running_mean);
-    var = channel_values(running_var);
-    for (int64_t c = 0; c < C; ++c) rstd[c] = 1.0 / std::sqrt(var[c] + eps);
-  }
-  Tensor out = Tensor::empty(s, x.dtype());
-  dispatch_float(kOp, x.dtype(), [&](auto tag) {
+  bn::Prepared p = bn::prepare(kOp, x_in, weight, bias, running_mean, running_var, training, eps);
+  Tensor out = Tensor::empty(p.x.shape(), p.x.dtype());
+  dispatch_float(kOp, p.x.dtype(), [&](auto tag) {
     using T = decltype(tag);
-    batch_norm2d_forward<T>(out.data<T>(), mean.data(), var.data(), rstd.data(), x.data<T>(),
-                            w.defined() ? w.data<T>() : nullptr, b.defined() ? b.data<T>() : nullptr,
-                            N, C, HW, training, eps);
-    // Update after normalising: the batch statistics are the ones just used.
-    if (training) {
-      const double unbias = static_cast<double>(N * HW) / static_cast<double>(N * HW - 1);
-      std::vector<double> var_unbiased(C);
-      for (int64_t c = 0; c < C; ++c) var_unbiased[c] = var[c] * unbias;
-      if (running_mean.defined()) update_running<T>(running_mean, mean, momentum);
-      if (running_var.defined()) update_running<T>(running_var, var_unbiased, momentum);
-    }
+    batch_norm2d_forward<T>(out.data<T>(), p.mean.data(), p.var.data(), p.rstd.data(), p.x.data<T>(),
+                            p.w.defined() ? p.w.data<T>() : nullptr, p.b.defined() ? p.b.data<T>() : nullptr,
+                            p.N, p.C, p.HW, training, eps);
   });
+  // Update after normalising: the batch statistics are the ones just used.
+  if (training) bn::update_running(p, running_mean, running_var, momentum);
 
   // Running stats are buffers, never inputs of the node.
   if (needs_grad({&x_in, &weight, &bias})) {
     auto node = record_node<BatchNorm2dNode>(OpId::BatchNorm2d, {&x_in, &weight, &bias}, out);
-    node->x = x.detach();
-    node->mean = std::move(mean);
-    node->rstd = std::move(rstd);
-    node->weight = channel_values(weight);
+    node->x = p.x.detach();
+    node->mean = std::move(p.mean);
+    node->rstd = std::move(p.rstd);
+    node->weight = bn::channel_values(weight);
     node->training = training;
   }
   return out;

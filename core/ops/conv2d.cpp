@@ -71,20 +71,33 @@ void conv2d_forward(T* out, const T* x, const T* w, const T* b, int64_t N, int64
   // Tiles shorter than 64 pixels would starve the GEMM kernel (its packed
   // panels are 48 columns wide), so the split stops there.
   const int64_t want = 4 * num_threads();
-  if (N * ceil_div(P, L) < want) {
+  // Small images with many channels (21x21, 42x42, >= 256 out channels at
+  // batch 1-2): blocks of >= 128 output channels over all pixels instead, as
+  // many as the threads (equal items): whole-row GEMMs measured 15-22% faster
+  // per FLOP than 64-pixel tiles there (docs/performance.md).
+  int64_t oblocks = 1;
+  if (N * ceil_div(P, L) < want && P <= 2048) {
+    const int64_t blocks = std::min(ceil_div(num_threads(), N), OC / 128);
+    if (blocks > 1) {
+      oblocks = blocks;
+      L = P;
+    }
+  }
+  if (oblocks == 1 && N * ceil_div(P, L) < want) {
     const int64_t per_image = ceil_div(want, N);
     L = std::min({L, P, std::max<int64_t>(64, ceil_div(ceil_div(P, per_image), 16) * 16)});
   }
-  const int64_t tiles = ceil_div(P, L);
-  parallel_items(N * tiles, OC * C * L, [&](int64_t item) {
-    const int64_t n = item / tiles, p0 = (item % tiles) * L, p1 = std::min(P, p0 + L);
-    const int64_t len = p1 - p0;
-    T* o = out + n * OC * P + p0;
+  const int64_t tiles = ceil_div(P, L), per_image = tiles * oblocks;
+  parallel_items(N * per_image, OC * C * L / oblocks, [&](int64_t item) {
+    const int64_t n = item / per_image, ob = item % per_image / tiles;
+    const int64_t p0 = (item % tiles) * L, p1 = std::min(P, p0 + L), len = p1 - p0;
+    const int64_t o0 = OC * ob / oblocks / 16 * 16, o1 = ob + 1 == oblocks ? OC : OC * (ob + 1) / oblocks / 16 * 16;
+    T* o = out + (n * OC + o0) * P + p0;
     // Bias: pre-fill the block and accumulate (beta = 1) rather than a
     // second pass over the output.
     if (b)
-      for (int64_t oc = 0; oc < OC; ++oc) std::fill(o + oc * P, o + oc * P + len, b[oc]);
-    gemm<T>(false, false, OC, len, C, T(1), w, C, x + n * C * P + p0, P, b ? T(1) : T(0), o, P);
+      for (int64_t oc = o0; oc < o1; ++oc) std::fill(o + (oc - o0) * P, o + (oc - o0) * P + len, b[oc]);
+    gemm<T>(false, false, o1 - o0, len, C, T(1), w + o0 * C, C, x + n * C * P + p0, P, b ? T(1) : T(0), o, P);
   });
 }
 

@@ -87,6 +87,11 @@ Tensor conv2d(const Tensor& x, const Tensor& weight, const Tensor& bias,
 Tensor batch_norm2d(const Tensor& x, const Tensor& weight, const Tensor& bias,
                     const Tensor& running_mean, const Tensor& running_var, bool training,
                     double momentum, double eps);
+// silu(batch_norm2d(x, ...)) in one op (same arguments, statistics, running-stat
+// update and rounding; the BN output is never stored). batch_norm_silu.cpp
+Tensor batch_norm_silu(const Tensor& x, const Tensor& weight, const Tensor& bias,
+                       const Tensor& running_mean, const Tensor& running_var, bool training,
+                       double momentum, double eps);
 // Over the last dim, x (..., D), weight/bias (D) (either may be undefined). layer_norm.cpp
 Tensor layer_norm(const Tensor& x, const Tensor& weight, const Tensor& bias, double eps);
 

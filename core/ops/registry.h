@@ -16,7 +16,7 @@ enum class OpId : int16_t {
 
 constexpr int kNumOps = static_cast<int>(OpId::kCount);
 // Revisit the tables (docs/ops.md, tests/ops/) when this changes.
-static_assert(kNumOps == 48, "ops.def changed: update docs/ops.md and the gradcheck specs");
+static_assert(kNumOps == 49, "ops.def changed: update docs/ops.md and the gradcheck specs");
 
 const char* op_name(OpId id);
 OpKind op_kind(OpId id);

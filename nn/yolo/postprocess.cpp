@@ -13,6 +13,8 @@
 // boxes round the same way.
 #include "nn/yolo/postprocess.h"
 
+#include "core/kernels/parallel.h"
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -42,11 +44,13 @@ Anchors make_anchors(const std::vector<std::array<int64_t, 2>>& level_hw, const 
 namespace {
 
 template <typename T>
-void decode_level(const T* map, int64_t hw, int64_t nc, int64_t reg_max, const Anchors& an,
+void decode_level(const T* map, int64_t hw, int64_t i0, int64_t i1, int64_t nc, int64_t reg_max, const Anchors& an,
                   int64_t a0, int64_t A, T* y) {
-  // map [4 * reg_max + nc, hw] of one image; y [4 + nc, A] of the same image.
+  // map [4 * reg_max + nc, hw] of one image; y [4 + nc, A] of the same image;
+  // the anchors [i0, i1) of the level. Each anchor is decoded on its own, so
+  // any split over threads gives the same bits.
   std::vector<double> p(static_cast<size_t>(reg_max));
-  for (int64_t i = 0; i < hw; ++i) {
+  for (int64_t i = i0; i < i1; ++i) {
     double d[4];
     for (int side = 0; side < 4; ++side) {
       // DFL: softmax over the side's bins, then the expectation sum_k k p_k.
@@ -97,8 +101,12 @@ Tensor decode_raw_maps(const std::vector<Tensor>& maps, int64_t nc, const std::v
     for (size_t l = 0; l < maps.size(); ++l) {
       const Tensor m = maps[l].is_contiguous() ? maps[l] : maps[l].contiguous_copy();
       const int64_t n = hw[l][0] * hw[l][1];
+      // The double exps (DFL softmax, sigmoid) were ~5 % of a 640 eval
+      // forward on the main thread alone: split the anchors over the threads.
       for (int64_t b = 0; b < B; ++b)
-        decode_level<T>(m.data<T>() + b * no * n, n, nc, reg_max, an, a0, A, y.data<T>() + b * (4 + nc) * A);
+        parallel_for(n, 24 * no, [&](int64_t i0, int64_t i1) {
+          decode_level<T>(m.data<T>() + b * no * n, n, i0, i1, nc, reg_max, an, a0, A, y.data<T>() + b * (4 + nc) * A);
+        });
       a0 += n;
     }
   });

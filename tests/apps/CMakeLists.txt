@@ -3,8 +3,17 @@
 file(GLOB APPS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 if(APPS_TEST_SOURCES AND TARGET auxft)
   add_executable(cli_tests ${APPS_TEST_SOURCES})
-  target_link_libraries(cli_tests PRIVATE auxft_data auxft_nn GTest::gtest_main)
+  target_link_libraries(cli_tests PRIVATE auxft_data auxft_nn auxft_gradcheck GTest::gtest_main)  # gradcheck: tests/support/reference.cpp
   target_compile_definitions(cli_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
   add_dependencies(cli_tests auxft)
   gtest_discover_tests(cli_tests PROPERTIES LABELS apps ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
+endif()
+
+# issue 13: `mpirun -np 2 auxft train` against one process (label: mpi; skipped without MPI or mpirun).
+if(TARGET auxft)
+  add_executable(ddp_tests ${CMAKE_CURRENT_SOURCE_DIR}/ddp_cli.cpp)
+  target_link_libraries(ddp_tests PRIVATE auxft_data auxft_nn auxft_dist GTest::gtest_main)
+  target_compile_definitions(ddp_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
+  add_dependencies(ddp_tests auxft)
+  gtest_discover_tests(ddp_tests PROPERTIES LABELS "apps;mpi" ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 endif()

@@ -56,7 +56,7 @@ TEST(ModuleCall, every_conv_and_bn_of_yolov8n_records_its_own_path) {
       EXPECT_TRUE(nodes.count({path, "conv2d"})) << path;
     } else if (dynamic_cast<BatchNorm2d*>(mod)) {
       ++bns;
-      EXPECT_TRUE(nodes.count({path, "batch_norm2d"})) << path;
+      EXPECT_TRUE(nodes.count({path, "batch_norm_silu"})) << path;  // every BN is a Conv's, fused with its SiLU
     }
   }
   EXPECT_EQ(convs, 63);  // the 57 Conv blocks (one per BN) and the 6 biased 1x1 convs of the head
@@ -66,7 +66,7 @@ TEST(ModuleCall, every_conv_and_bn_of_yolov8n_records_its_own_path) {
   for (const auto& want : std::set<std::pair<std::string, std::string>>{{"model.2.m.0", "add"},
                                                                         {"model.2", "split"},
                                                                         {"model.2.cv1.conv", "conv2d"},
-                                                                        {"model.2.cv1", "silu"},
+                                                                        {"model.2.cv1.bn", "batch_norm_silu"},
                                                                         {"model.9.m", "max_pool2d"},
                                                                         {"model.10", "upsample_nearest2d"},
                                                                         {"model.11", "concat"},
@@ -83,7 +83,7 @@ TEST(ModuleCall, eval_decode_runs_under_detect_and_dfl) {
   const auto nodes = path_ops(sum(out.y));
   EXPECT_TRUE(nodes.count({"model.22.dfl", "softmax"}));
   EXPECT_TRUE(nodes.count({"model.22", "sigmoid"}));
-  EXPECT_TRUE(nodes.count({"model.22.cv3.0.0.bn", "batch_norm2d"}));
+  EXPECT_TRUE(nodes.count({"model.22.cv3.0.0.bn", "batch_norm_silu"}));
   const std::set<std::string> allowed = allowed_paths(m);
   for (const auto& [path, op] : nodes) EXPECT_TRUE(allowed.count(path)) << op << " at unknown path '" << path << "'";
 }
@@ -101,8 +101,7 @@ TEST(ModuleCall, a_root_adds_no_path_segment_inside_an_outer_scope) {
   }
   const auto nodes = path_ops(sum(y));
   EXPECT_TRUE(nodes.count({"teacher.0.conv", "conv2d"}));
-  EXPECT_TRUE(nodes.count({"teacher.0.bn", "batch_norm2d"}));
-  EXPECT_TRUE(nodes.count({"teacher.0", "silu"}));
+  EXPECT_TRUE(nodes.count({"teacher.0.bn", "batch_norm_silu"}));
   EXPECT_TRUE(nodes.count({"teacher.1", "conv2d"}));
   for (const auto& [path, op] : nodes) EXPECT_EQ(path.find(".."), std::string::npos) << op << " at " << path;
 }

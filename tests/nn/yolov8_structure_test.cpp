@@ -208,7 +208,7 @@ TEST(YoloV8Structure, tape_nodes_carry_the_module_path) {
   EXPECT_EQ(out.feats[1].shape(), (Shape{1, 128, 4, 6}));
   EXPECT_FALSE(out.y.defined());  // training mode: raw maps only
   const std::string dump = dump_graph(sum(out.maps[0]));
-  for (const char* line : {"model.2.m.0.cv1.conv  conv2d  core/ops/conv2d.cpp", "model.0.bn  batch_norm2d",
+  for (const char* line : {"model.2.m.0.cv1.conv  conv2d  core/ops/conv2d.cpp", "model.0.bn  batch_norm_silu",
                            "model.9.m  max_pool2d", "model.22.cv3.0.2  conv2d", "model.13  upsample_nearest2d",
                            "model.14  concat", "model.2  split"})
     EXPECT_NE(dump.find(line), std::string::npos) << line << " not in\n" << dump.substr(0, 2000);

@@ -19,7 +19,8 @@ TEST(TrainOptionsTable, DefaultArgsYamlIsUltralyticsOrdered) {
             "decay_norm_and_bias: false\nwarmup_iters: 1000\nema: blend\ngrad_clip: 0\n"
             "val_iou: 0.59999999999999998\nseed: 42\naugment: true\nval_period: 1\nmax_batches: 0\n"
             "save_dir: runs/train/exp\noracle: builtin\noracle_weights: \"\"\noracle_online: false\nmosaic: 1\n"
-            "val_multi_label: false\ndrop_last: true\ntrain_only: all\n");
+            "val_multi_label: false\ndrop_last: true\ntrain_only: all\n"
+            "ddp_bucket_mb: 4\nbn_eval: false\n");  // issue 13
 }
 
 TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
@@ -32,8 +33,8 @@ TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
       EXPECT_TRUE(order.insert(info.yaml_order).second) << info.yaml;
     }
   }
-  EXPECT_EQ(cli.size(), 34u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
-  EXPECT_EQ(yaml.size(), 32u);  //   no-drop-last, train-only
+  EXPECT_EQ(cli.size(), 36u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
+  EXPECT_EQ(yaml.size(), 34u);  //   no-drop-last, train-only; + issue 13: ddp-bucket-mb, bn-eval
 }
 
 std::string invalid_argument_of(const TrainOptions& o) {
