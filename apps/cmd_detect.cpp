@@ -1,8 +1,10 @@
-// auxft detect: run a YOLOv8 safetensors model on an image or a folder.
+// auxft detect: run a YOLOv8 safetensors model on images or videos.
 //
-//   auxft detect --weights W.safetensors --source IMG|DIR [--imgsz 640]
+//   auxft detect --weights W.safetensors|W.onnx --source IMG|DIR [--imgsz N]
 //                [--conf 0.25] [--iou 0.7] [--names names.yaml]
 //                [--out runs/detect/exp] [--exist-ok] [--save-raw FILE.npy]
+//                [--classes 0 2] [--save-crop] [--line-width N]
+// --source: an image, video, folder, glob or .txt list (export/predict_source.h).
 //
 // Per image, as ultralytics predict (spec 8, ecosystem 1.9): letterbox
 // (square imgsz by default, --rect for the minimal stride-32 rectangle),
@@ -25,6 +27,7 @@
 #include "core/kernels/parallel.h"
 #include "data/names.h"
 #include "export/predict.h"
+#include "nn/module.h"
 #include "util/run_dir.h"
 
 namespace auxft::apps {
@@ -32,26 +35,53 @@ namespace {
 
 struct DetectArgs {
   std::string weights, source, names, out = "runs/detect/exp", save_raw;
-  int imgsz = 640;
+  int imgsz = 0;  // 0: the model file's (640 when it does not say)
   float conf = 0.25f, iou = 0.7f;
   int max_det = 300;
+  std::vector<int> classes;                 // --classes: keep only these
+  int line_width = 0;                       // --line-width (0: from the image size)
+  bool save_crop = false;
   bool exist_ok = false, rect = false, agnostic = false;
   int threads = 0;
+  bool verbose = false;
 };
+
+// --imgsz, else the model file's. An explicit size that differs from the
+// file's gets a note; a fixed-size ONNX graph refuses it (and --rect).
+int detect_imgsz(const DetectArgs& a, const exporting::Detector& m) {
+  const int file = static_cast<int>(m.imgsz());
+  const bool fixed = m.info().fixed_input;
+  if (a.rect && fixed)
+    throw std::invalid_argument("--rect: " + a.weights + " is an ONNX model of fixed input " + std::to_string(file) +
+                                "x" + std::to_string(file));
+  if (a.imgsz <= 0 || a.imgsz == file) return file;
+  if (fixed)
+    throw std::invalid_argument("--imgsz " + std::to_string(a.imgsz) + ": " + a.weights + " is an ONNX model of fixed input " +
+                                std::to_string(file) + "x" + std::to_string(file) + " (export it again with --imgsz " +
+                                std::to_string(a.imgsz) + ")");
+  if (a.imgsz % 32) throw std::invalid_argument("--imgsz " + std::to_string(a.imgsz) + ": expected a multiple of 32");
+  if (m.info().metadata.count("imgsz")) std::printf("note: --imgsz %d overrides the model's %d\n", a.imgsz, file);
+  return a.imgsz;
+}
 
 void run_detect(const DetectArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
+  nn::set_verbose_load_errors(a.verbose);
   const std::unique_ptr<exporting::Detector> model = exporting::load_detector(a.weights);
   exporting::PredictOptions opt;
-  opt.imgsz = a.imgsz;
+  opt.imgsz = detect_imgsz(a, *model);
   opt.rect = a.rect;
   opt.nms.conf = a.conf;
   opt.nms.iou = a.iou;
   opt.nms.max_det = a.max_det;
   opt.nms.agnostic = a.agnostic;
   opt.save_raw = a.save_raw;
+  opt.nms.classes = a.classes;
+  opt.line_width = a.line_width;
+  opt.save_crop = a.save_crop;
   // Names: --names, else the weights' metadata, else class<i>.
   opt.names = !a.names.empty() ? data::read_names_yaml(a.names) : model->names();
+  if (!a.names.empty()) std::printf("note: --names %s overrides the model's class names\n", a.names.c_str());
   exporting::fill_class_names(opt.names, model->nc());
   const auto files = exporting::list_sources(a.source);
   opt.out = util::increment_run_dir(a.out, a.exist_ok);
@@ -75,11 +105,20 @@ void run_detect(const DetectArgs& a) {
 void setup_detect(CLI::App& root) {
   auto args = std::make_shared<DetectArgs>();
   CLI::App* cmd = root.add_subcommand("detect", "Detect objects with a YOLOv8 safetensors model (image or folder)");
-  cmd->add_option("--weights", args->weights, "Model weights (.safetensors, ultralytics names)")
+  cmd->add_option("--weights", args->weights,
+                  "Model: a training checkpoint, an `auxft export` file, YOLOv8 weights (.safetensors) or an .onnx")
       ->required()
       ->check(CLI::ExistingFile);
-  cmd->add_option("--source", args->source, "An image file or a folder of images")->required();
-  cmd->add_option("--imgsz", args->imgsz, "Network input size (square, multiple of 32)")->capture_default_str();
+  cmd->add_option("--source", args->source,
+                  "An image, a video, a folder, a quoted glob ('imgs/*.jpg') or a .txt list of those (one per line)")
+      ->required();
+  cmd->add_option("--classes", args->classes, "Keep only these class ids (e.g. --classes 0 2)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--save-crop", args->save_crop, "Save each box's crop to <out>/crops/<class>/<stem>.jpg");
+  cmd->add_option("--line-width", args->line_width, "Box line width in pixels (default: from the image size)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--imgsz", args->imgsz,
+                  "Network input size (square, multiple of 32; default: the model file's imgsz, else 640)");
   cmd->add_option("--conf", args->conf, "Confidence threshold (scores strictly above)")->capture_default_str();
   cmd->add_option("--iou", args->iou, "NMS IoU threshold")->capture_default_str();
   cmd->add_option("--max-det", args->max_det, "Maximum detections per image")->capture_default_str();
@@ -94,6 +133,7 @@ void setup_detect(CLI::App& root) {
   cmd->add_flag("--rect", args->rect, "Letterbox to the minimal stride-32 rectangle instead of the imgsz square");
   cmd->add_flag("--agnostic-nms", args->agnostic, "Class-agnostic NMS");
   cmd->add_option("--threads", args->threads, "CPU threads (default: all)")->check(ThreadCount);
+  cmd->add_flag("--verbose", args->verbose, "On a model file that does not match its model, list every tensor name");
   cmd->callback([args] { run_detect(*args); });
 }
 

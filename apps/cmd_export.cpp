@@ -1,13 +1,15 @@
 // auxft export: fold BatchNorms and write the frozen inference model.
 //
-//   auxft export --weights runs/train/exp/weights/best.safetensors --out model.auxft.safetensors
-//                [--format safetensors|onnx] [--imgsz N] [--check] [--force]
+//   auxft export --weights runs/train/exp/weights/best.safetensors --out model.auxft.safetensors|model.onnx
+//                [--format safetensors|onnx] [--imgsz N] [--check] [--force] [--verbose]
 //
 // The output keeps the YOLOv8 convolutions (BN folded, biased) and the
 // Translator convolutions that produce R1, with the metadata listed in
 // export/export_model.h; --format onnx writes the ONNX graph of
-// export/onnx_writer.h (fixed input size). --check (safetensors) runs the frozen model and the training
-// graph on a random image and prints the largest output difference.
+// export/onnx_writer.h (fixed input size); without --format, an --out ending
+// in .onnx means onnx. --check runs the written file (the frozen runtime, or
+// OpenCV DNN for ONNX) and the source model on a random image and prints the
+// largest output difference (ONNX: fails above the bound of export/export_onnx.h).
 //
 // The checkpoint is checked before anything is folded (export/checkpoint_model.h):
 // metadata within bounds and agreeing with the tensors, every tensor loaded
@@ -25,16 +27,18 @@
 #include "core/random.h"
 #include "export/checkpoint_model.h"
 #include "export/export_model.h"
-#include "export/onnx_writer.h"
 #include "export/detector.h"
+#include "export/export_onnx.h"
+#include "export/model_file.h"
+#include "nn/module.h"
 
 namespace auxft::apps {
 namespace {
 
 struct ExportArgs {
-  std::string weights, out, format = "safetensors";
+  std::string weights, out, format;  // format "": from --out's extension
   int64_t imgsz = 0;
-  bool check = false, force = false;
+  bool check = false, force = false, verbose = false;
 };
 
 double max_abs_diff(const Tensor& a, const Tensor& b) {
@@ -44,22 +48,63 @@ double max_abs_diff(const Tensor& a, const Tensor& b) {
   return m;
 }
 
+bool ends_with(const std::string& s, const std::string& tail) {
+  return s.size() >= tail.size() && s.compare(s.size() - tail.size(), tail.size(), tail) == 0;
+}
+
+// --format, else onnx for an --out ending in .onnx, else safetensors; an
+// explicit --format that contradicts the extension is refused.
+std::string pick_format(const ExportArgs& a) {
+  const bool onnx_name = ends_with(a.out, ".onnx");
+  if (a.format.empty()) return onnx_name ? "onnx" : "safetensors";
+  if (a.format != "safetensors" && a.format != "onnx")
+    throw std::invalid_argument("--format " + a.format + ": expected safetensors or onnx");
+  if (onnx_name && a.format != "onnx")
+    throw std::invalid_argument("--out " + a.out + " ends in .onnx but --format is " + a.format +
+                                ": drop --format or name the file .safetensors");
+  if (ends_with(a.out, ".safetensors") && a.format != "safetensors")
+    throw std::invalid_argument("--out " + a.out + " ends in .safetensors but --format is " + a.format +
+                                ": drop --format or name the file .onnx");
+  return a.format;
+}
+
+void run_onnx_export(const ExportArgs& a) {
+  const exporting::OnnxExportSummary s = exporting::export_onnx(a.weights, a.out, a.imgsz, a.force);
+  std::printf("%s -> %s: ONNX (IR 7, opset 13), images [1, 3, %lld, %lld] -> output0 [1, %lld, %lld]%s + p3, p4, p5, "
+              "%lld BatchNorms folded\n",
+              a.weights.c_str(), a.out.c_str(), static_cast<long long>(s.imgsz), static_cast<long long>(s.imgsz),
+              static_cast<long long>(4 + s.nc), static_cast<long long>(s.anchors), s.r1 ? " + r1" : "",
+              static_cast<long long>(s.folded));
+  if (!a.check) return;
+  const std::unique_ptr<exporting::Detector> ref = exporting::load_detector(a.weights);
+  const exporting::OnnxCheck c = exporting::check_onnx(a.out, *ref, s.imgsz);
+  std::printf("check at %lldx%lld: max |OpenCV DNN - %s|: boxes %.3g, scores %.3g", static_cast<long long>(s.imgsz),
+              static_cast<long long>(s.imgsz), ref->info().file_kind.c_str(), c.boxes.max, c.scores.max);
+  if (c.r1.max >= 0) std::printf(", r1 %.3g", c.r1.max);
+  if (c.feats.max >= 0) std::printf(", p3-p5 %.3g", c.feats.max);
+  std::printf(" (bound: 1e-4 of each output's largest value, at least 1e-4)\n");
+  auto check = [&](const char* name, const exporting::OutputDiff& d) {
+    if (!d.ok())
+      throw std::runtime_error("export --check: " + a.out + " " + name + " differs from " + a.weights + " by " +
+                               std::to_string(d.max) + ", above the bound " + std::to_string(d.bound));
+  };
+  check("boxes", c.boxes);
+  check("scores", c.scores);
+  check("r1", c.r1);
+  check("p3-p5", c.feats);
+}
+
 void run_export(const ExportArgs& a) {
+  nn::set_verbose_load_errors(a.verbose);
   if (a.imgsz != 0 && (a.imgsz < 32 || a.imgsz > exporting::kMaxImageSize || a.imgsz % 32))
     throw std::invalid_argument("--imgsz " + std::to_string(a.imgsz) + ": expected a multiple of 32 in [32, " +
                                 std::to_string(exporting::kMaxImageSize) + "]");
-  if (a.format == "onnx") {
-    exporting::check_export_destination(a.weights, a.out, a.force);
-    const exporting::FoldedModel f = exporting::fold_checkpoint(a.weights);
-    const exporting::FrozenGraph g = exporting::graph_from_folded(f);
-    const int64_t S = a.imgsz > 0 ? a.imgsz : util::parse_int64(util::lookup(f.metadata, "imgsz", a.weights + ": metadata"), a.weights + ": metadata 'imgsz'");
-    exporting::write_onnx(a.out, g, S, S, f.metadata);
-    std::printf("%s -> %s: ONNX (IR 7, opset 13), images [1, 3, %lld, %lld] -> output0 [1, %lld, A]%s, %lld BatchNorms folded\n",
-                a.weights.c_str(), a.out.c_str(), static_cast<long long>(S), static_cast<long long>(S),
-                static_cast<long long>(4 + g.nc), g.r1 >= 0 ? " + r1" : "", static_cast<long long>(f.folded));
-    return;
-  }
-  if (a.format != "safetensors") throw std::invalid_argument("--format " + a.format + ": expected safetensors or onnx");
+  if (exporting::sniff_model_file(a.weights) != exporting::ModelFileType::safetensors)
+    throw std::invalid_argument(a.weights + ": " + exporting::describe_model_file(a.weights) +
+                                ", but --weights expects a training checkpoint or an `auxft export` .safetensors file");
+  const std::string format = pick_format(a);
+  if (format == "onnx") return run_onnx_export(a);
+  if (a.imgsz != 0) std::printf("note: --imgsz only sizes an ONNX graph; the .safetensors export runs at any size\n");
   const exporting::ExportSummary s = exporting::export_safetensors(a.weights, a.out, a.force);
   std::printf("%s -> %s: %lld tensors, %lld parameters (%.2f MB fp32), %lld BatchNorms folded\n", a.weights.c_str(),
               s.out.c_str(), static_cast<long long>(s.tensors), static_cast<long long>(s.parameters),
@@ -84,11 +129,16 @@ void run_export(const ExportArgs& a) {
 void setup_export(CLI::App& root) {
   auto a = std::make_shared<ExportArgs>();
   CLI::App* cmd = root.add_subcommand("export", "Export a trained model for inference (BatchNorm folded)");
-  cmd->add_option("--weights", a->weights, "training checkpoint (.safetensors)")->required()->check(CLI::ExistingFile);
-  cmd->add_option("--out", a->out, "output file")->required();
-  cmd->add_option("--format", a->format, "safetensors | onnx")->capture_default_str();
+  cmd->add_option("--weights", a->weights, "training checkpoint or `auxft export` file (.safetensors)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--out", a->out, "output file (.onnx: an ONNX graph, else the frozen .safetensors)")->required();
+  cmd->add_option("--format", a->format, "safetensors | onnx (default: from --out's extension)");
   cmd->add_option("--imgsz", a->imgsz, "ONNX input size (default: the checkpoint's imgsz)");
-  cmd->add_flag("--check", a->check, "compare the frozen model with the training graph on a random image");
+  cmd->add_flag("--check", a->check,
+                "run the written file (frozen runtime, or OpenCV DNN for ONNX) against the source model on a random "
+                "image, print the largest difference and fail above the bound (docs/export.md)");
+  cmd->add_flag("--verbose", a->verbose, "on a checkpoint that does not match its model, list every tensor name");
   cmd->add_flag("--force", a->force, "replace --out even when it is another training checkpoint or weights file");
   cmd->callback([a] { run_export(*a); });
 }

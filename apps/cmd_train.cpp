@@ -1,11 +1,14 @@
 // `auxft train`: YOLOv8 + AuXFT Translator training (train/trainer.h); the
 // options are the rows of train/train_options.def.
+#include <charconv>
 #include <cmath>
 #include <cstdio>
 #include <memory>
 #include <set>
 #include <string>
+#include <string_view>
 #include <variant>
+#include <vector>
 
 #include "apps/command.h"
 #include "apps/train_cli.h"
@@ -16,9 +19,25 @@ namespace auxft::apps {
 namespace {
 
 std::string shortest(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
+  char buf[64];
+  const auto res = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general);
+  return std::string(buf, res.ptr);
+}
+
+// kPositive, kAtLeast and kRange: an integer, and the row's rule in the message
+// ("must be >= 1, got 0"), the same rule check_options applies.
+CLI::Validator integer_rule(const train::OptionCheck& c) {
+  return CLI::Validator(
+      [c](std::string& text) -> std::string {
+        int64_t v = 0;
+        if (!CLI::detail::lexical_cast(text, v)) return "not an integer: " + text;
+        const std::string why = train::integer_rule_error(c, v);
+        return why.empty() ? "" : why + ", got " + text;
+      },
+      c.kind == train::OptionCheck::kRange      ? shortest(c.min) + ".." + shortest(c.max)
+      : c.kind == train::OptionCheck::kPositive ? "POSITIVE"
+      : c.min == 0                              ? "NON-NEGATIVE"
+                                                : ">=" + shortest(c.min));
 }
 
 // CLI11's PositiveNumber and Range let "nan" through (every comparison with
@@ -52,14 +71,28 @@ CLI::Validator validator_for(const train::OptionCheck& c) {
   switch (c.kind) {
     case train::OptionCheck::kExistingFile: return CLI::ExistingFile;
     case train::OptionCheck::kRange:
-      return CLI::Range(static_cast<int64_t>(c.min), static_cast<int64_t>(c.max));
-    case train::OptionCheck::kPositive: return CLI::PositiveNumber;
+    case train::OptionCheck::kAtLeast:
+    case train::OptionCheck::kPositive: return integer_rule(c);
     case train::OptionCheck::kThreadCount: return ThreadCount;
     case train::OptionCheck::kFinite: return finite_number(c.min, c.min_allowed, c.max);
     case train::OptionCheck::kChoices: return CLI::IsMember(c.choices);
     case train::OptionCheck::kNone: break;
   }
   return CLI::Validator();
+}
+
+// `--resume [RUN]`: a flag that may name the run (TrainOptions::resume_from).
+void add_resume_option(CLI::App& cmd, const std::shared_ptr<train::TrainOptions>& o,
+                       const train::TrainOptionInfo& info) {
+  cmd.add_option_function<std::vector<std::string>>(
+         "--resume",
+         [o](const std::vector<std::string>& v) {
+           o->resume = true;
+           o->resume_from = v.empty() ? "" : v.front();
+         },
+         info.help)
+      ->expected(0, 1)
+      ->type_name("[RUN_DIR|LAST_FILE]");
 }
 
 }  // namespace
@@ -77,6 +110,7 @@ void add_train_option(CLI::App& cmd, const std::shared_ptr<train::TrainOptions>&
       return;
     }
     case train::CliKind::kFlag:
+      if (std::string_view(info.cli) == "resume") return add_resume_option(cmd, o, info);
       cmd.add_flag(name, (*o).*std::get<bool train::TrainOptions::*>(info.field), info.help);
       return;
     case train::CliKind::kOffFlag: {

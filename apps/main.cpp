@@ -5,8 +5,12 @@
 #include <cstdlib>
 #include <cstdio>
 #include <exception>
+#include <string>
+#include <vector>
 
 #include "apps/command.h"
+#include "apps/help_formatter.h"
+#include "apps/kv_args.h"
 #include "dist/process_group.h"
 
 namespace auxft::apps {
@@ -40,11 +44,17 @@ int main(int argc, char** argv) {
   CLI::App app{"auxft: personalizable YOLOv8 detectors with auxiliary feature translation (AuXFT)"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "auxft 0.1.0");
+  app.formatter(std::make_shared<auxft::apps::HelpFormatter>());  // subcommands made below inherit it
   auto& reg = auxft::apps::command_registry();
   std::sort(reg.begin(), reg.end(), [](auto& a, auto& b) { return a.name < b.name; });
   for (auto& cmd : reg) cmd.setup(app);
+  app.get_subcommand("detect")->alias("predict");  // ultralytics' name for it (`yolo predict`)
   try {
-    app.parse(argc, argv);
+    // ultralytics' key=value form (apps/kv_args.h); CLI11 parses a reversed vector.
+    std::vector<std::string> args = auxft::apps::rewrite_key_value_args(app, {argv + 1, argv + argc});
+    std::reverse(args.begin(), args.end());
+    app.name(argv[0]);  // as parse(argc, argv) names it in the usage line
+    app.parse(args);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
   } catch (const std::exception& e) {

@@ -92,6 +92,16 @@ inline std::string json_string(const std::string& s, const char* key) {
 
 // "1,2" -> {1, 2}. Exits with status 2 naming the value unless every entry is
 // a positive integer.
+// argv[i + 1] as the value of option argv[i] (i advanced past it); exits 2
+// naming the option when the command line ends first.
+inline std::string option_value(int argc, char** argv, int& i, const char* prog) {
+  if (i + 1 >= argc) {
+    std::fprintf(stderr, "%s: %s needs a value\n", prog, argv[i]);
+    std::exit(2);
+  }
+  return argv[++i];
+}
+
 inline std::vector<int> parse_thread_list(const std::string& s, const char* prog) {
   std::vector<int> out;
   size_t p = 0;

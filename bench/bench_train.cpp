@@ -201,13 +201,7 @@ Options parse(int argc, char** argv) {
   Options o;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "bench_train: %s needs a value\n", a.c_str());
-        std::exit(2);
-      }
-      return argv[++i];
-    };
+    auto next = [&] { return bench::option_value(argc, argv, i, "bench_train"); };
     if (a == "--threads") o.threads = bench::parse_thread_list(next(), "bench_train");
     else if (a == "--iters") o.iters = std::max(1, std::atoi(next().c_str()));
     else if (a == "--no-torch") o.torch = false;

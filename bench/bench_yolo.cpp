@@ -111,13 +111,7 @@ int main(int argc, char** argv) {
   std::string python = bench::default_python();
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) {
-        std::fprintf(stderr, "bench_yolo: %s needs a value\n", a.c_str());
-        std::exit(2);
-      }
-      return argv[++i];
-    };
+    auto next = [&] { return bench::option_value(argc, argv, i, "bench_yolo"); };
     if (a == "--scale") scale = next()[0];
     else if (a == "--iters") iters = std::atoi(next().c_str());
     else if (a == "--train-iters") train_iters = std::atoi(next().c_str());

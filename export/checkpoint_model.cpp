@@ -1,6 +1,7 @@
 // Loading a checked checkpoint into its model (see checkpoint_model.h).
 #include "export/checkpoint_model.h"
 
+#include <algorithm>
 #include <sstream>
 #include <stdexcept>
 
@@ -78,29 +79,27 @@ std::map<std::string, Shape> expected_frozen_shapes(const nn::CheckpointMeta& me
 void check_frozen_tensors(const nn::Checkpoint& ckpt, const std::string& path) {
   const nn::CheckpointMeta& meta = ckpt.meta;
   std::map<std::string, Shape> want = expected_frozen_shapes(meta);
-  std::ostringstream problems;
-  int count = 0;
+  std::vector<std::string> problems;
   for (const auto& [name, t] : ckpt.tensors) {
     auto it = want.find(name);
     if (it == want.end()) {
-      problems << "\n  unexpected: " << name;
-      ++count;
+      problems.push_back("unexpected: " + name);
       continue;
     }
-    if (t.shape() != it->second) {
-      problems << "\n  shape mismatch: " << name << " expected " << shape_str(it->second) << " found " << shape_str(t.shape());
-      ++count;
-    }
+    if (t.shape() != it->second)
+      problems.push_back("shape mismatch: " + name + " expected " + shape_str(it->second) + " found " + shape_str(t.shape()));
     want.erase(it);
   }
-  for (const auto& kv : want) {
-    problems << "\n  missing: " << kv.first;
-    ++count;
-  }
-  if (count)
-    throw std::runtime_error(path + ": not an export of yolov8" + std::string(1, meta.scale) + " (nc " +
-                             std::to_string(meta.nc) + ", translator " + meta.translator + "): " + std::to_string(count) +
-                             " problem(s)" + problems.str());
+  for (const auto& kv : want) problems.push_back("missing: " + kv.first);
+  if (problems.empty()) return;
+  // The first 3 (every one with --verbose: nn::verbose_load_errors).
+  std::ostringstream os;
+  const size_t shown = nn::verbose_load_errors() ? problems.size() : std::min<size_t>(problems.size(), 3);
+  for (size_t i = 0; i < shown; ++i) os << "\n  " << problems[i];
+  if (shown < problems.size()) os << "\n  ... and " << problems.size() - shown << " more (--verbose lists all)";
+  throw std::runtime_error(path + ": not an export of yolov8" + std::string(1, meta.scale) + " (nc " +
+                           std::to_string(meta.nc) + ", translator " + meta.translator + "): " +
+                           std::to_string(problems.size()) + " problem(s)" + os.str());
 }
 
 }  // namespace auxft::exporting

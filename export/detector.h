@@ -6,6 +6,8 @@
 //   FrozenDetector (export/detector_frozen.h) the frozen runtime, loaded from
 //                  an `auxft export` file (BatchNorms folded, no tape; same
 //                  outputs within 1e-4)
+//   OnnxDetector   (export/detector_onnx.h)   an `.onnx` file run by OpenCV DNN
+//                  (fixed input size; P3-P5 when the graph outputs them)
 // What callers need to size things (class count, names, feature widths, R1
 // channels) is data, read once at load: no caller branches on the backend.
 // Used by `auxft detect` (export/predict.h), `auxft personalize` and the
@@ -41,6 +43,8 @@ struct DetectorInfo {
   int64_t oracle_patch = 14;                   // R1 grid = input / patch (DINOv2 ViT-S/14 and the built-in)
   std::string translator_variant = "none";
   std::map<std::string, std::string> metadata; // the file's, as read
+  std::string file_kind = "a model built in memory";  // for messages: "plain YOLOv8 weights", "an ONNX model", ...
+  bool fixed_input = false;                    // the graph takes only imgsz x imgsz (ONNX)
 };
 
 // Pads names with "class<i>" up to nc entries.
@@ -66,6 +70,12 @@ class Detector {
   int64_t imgsz() const { return info_.imgsz; }
   const std::array<int64_t, 3>& feature_channels() const { return info_.feature_channels; }
   bool has_translator() const { return info_.r1_channels > 0; }
+  // P3-P5 in every forward (false for an ONNX graph without the p3-p5 outputs).
+  bool has_features() const { return info_.feature_channels[0] > 0; }
+  // One-line std::invalid_argument naming the file, what it is and what
+  // `purpose` ("personalize", "--features last") needed, when it lacks that.
+  void require_features(const std::string& purpose) const;
+  void require_translator(const std::string& purpose) const;
   int64_t r1_channels() const { return info_.r1_channels; }
   std::array<int64_t, 2> grid(int64_t input_size) const {
     return {input_size / info_.oracle_patch, input_size / info_.oracle_patch};
@@ -76,12 +86,15 @@ class Detector {
   DetectorInfo info_;
 };
 
-// Loads path strictly (export/checkpoint_model.h: metadata checked against
-// bounds and the tensors, every detector and Translator tensor present with
-// its shape): an `auxft export` file (format auxft-frozen-1) into a
-// FrozenDetector, anything else (training checkpoint, YOLOv8 weights) into an
-// EagerDetector. ColMap tensors are ignored. Throws std::runtime_error naming
-// the file on anything missing or malformed.
+// Loads path by its content (export/model_file.h), not its extension: an
+// ONNX file into an OnnxDetector; a safetensors file strictly
+// (export/checkpoint_model.h: metadata checked against bounds and the
+// tensors, every detector and Translator tensor present with its shape): an
+// `auxft export` file (format auxft-frozen-1) into a FrozenDetector, a
+// training checkpoint or YOLOv8 weights into an EagerDetector. ColMap tensors
+// are ignored. Throws std::runtime_error naming the file and saying what it
+// is on anything else (a .pt zip, a training state) or anything missing or
+// malformed.
 std::unique_ptr<Detector> load_detector(const std::string& path);
 
 }  // namespace auxft::exporting

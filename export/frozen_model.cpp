@@ -6,6 +6,8 @@
 #include <stdexcept>
 
 #include "core/autograd/grad_mode.h"
+#include "core/kernels/parallel.h"
+#include "core/kernels/stable_sigmoid.h"
 #include "nn/frozen/freeze.h"
 #include "nn/yolo/postprocess.h"
 
@@ -58,6 +60,23 @@ std::optional<nn::TranslatorConfig> translator_of(const nn::NamedTensors& folded
   return tc;
 }
 
+// y = silu(y) over the conv's fresh output, in place: the silu op's expression
+// (x * stable_sigmoid(x)), so values are bitwise silu(y)'s, but one pass over
+// one buffer instead of a second activation-sized buffer to allocate, write
+// and then free (measured in docs/performance.md, "frozen runtime").
+template <typename T>
+void silu_range(T* __restrict p, int64_t lo, int64_t hi) {
+  for (int64_t i = lo; i < hi; ++i) p[i] = p[i] * stable_sigmoid(p[i]);
+}
+
+void silu_in_place(Tensor& y) {
+  dispatch_float("frozen silu", y.dtype(), [&](auto tag) {
+    using T = decltype(tag);
+    T* p = y.data<T>();
+    parallel_for(y.numel(), 8, [&](int64_t lo, int64_t hi) { silu_range(p, lo, hi); });
+  });
+}
+
 // One node's computation; inputs in node order, grid = the R1 grid.
 struct Eval {
   const std::vector<const Tensor*>& in;
@@ -67,8 +86,8 @@ struct Eval {
     Conv2dParams p;
     p.stride = {n.stride, n.stride};
     p.padding = {n.pad, n.pad};
-    Tensor y = conv2d(*in[0], n.weight, n.bias, p);
-    if (n.act == fz::Act::silu) y = silu(y);
+    Tensor y = conv2d(*in[0], n.weight, n.bias, p);  // the bias is added inside the conv
+    if (n.act == fz::Act::silu) silu_in_place(y);
     if (n.act == fz::Act::relu) y = relu(y);
     return y;
   }

@@ -314,6 +314,12 @@ void write_onnx(const std::string& path, const FrozenGraph& g, int64_t H, int64_
     o.node("Identity", {val[static_cast<size_t>(g.r1)]}, {}, "r1");
     o.io(12, "r1", s);
   }
+  // The neck maps, for the features personalization pools on the boxes.
+  for (size_t i = 0; i < g.feats.size(); ++i) {
+    const std::string name = kOnnxFeatureOutputs[i];
+    o.node("Identity", {val[static_cast<size_t>(g.feats[i])]}, {}, name);
+    o.io(12, name, shape[static_cast<size_t>(g.feats[i])]);
+  }
   const std::string bytes = o.serialise(metadata);
   util::write_file_atomic(path, bytes);
 }

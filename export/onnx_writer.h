@@ -5,6 +5,7 @@
 //   input   images  float32 [1, 3, H, W]   RGB in [0, 1], letterboxed
 //   output  output0 float32 [1, 4 + nc, A] cx, cy, w, h (input pixels), class scores
 //   output  r1      float32 [1, 384, H/14, W/14]   the Translator's R1 (when present)
+//   outputs p3, p4, p5 float32 [1, C, H/s, W/s]    the neck maps (strides 8, 16, 32)
 //
 // Inside the graph, as ultralytics exports it: Conv (BN folded) + Sigmoid*Mul
 // (SiLU), Slice (the C2f split), Concat, MaxPool, Resize (nearest, x2), Add;
@@ -24,6 +25,9 @@
 #include "export/frozen_model.h"
 
 namespace auxft::exporting {
+
+// The names of the P3, P4, P5 outputs.
+inline constexpr const char* kOnnxFeatureOutputs[3] = {"p3", "p4", "p5"};
 
 // Writes the graph for a fixed input size H x W (multiples of 32).
 void write_onnx(const std::string& path, const FrozenGraph& g, int64_t H, int64_t W,

@@ -17,14 +17,17 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double ms(Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double, std::milli>(b - a).count(); }
 
+std::string class_name(int c, const std::vector<std::string>& names) {
+  return c >= 0 && c < static_cast<int>(names.size()) ? names[c] : "class" + std::to_string(c);
+}
+
 // "2 persons, 1 bus" (ultralytics' verbose line, with a plain plural 's').
 std::string summary_line(const std::vector<nn::Detection>& dets, const std::vector<std::string>& names) {
   std::map<int, int> count;
   for (const auto& d : dets) ++count[d.cls];
   std::string s;
   for (const auto& [c, n] : count) {
-    const std::string name = c < static_cast<int>(names.size()) ? names[c] : "class" + std::to_string(c);
-    s += (s.empty() ? "" : ", ") + std::to_string(n) + " " + name + (n > 1 ? "s" : "");
+    s += (s.empty() ? "" : ", ") + std::to_string(n) + " " + class_name(c, names) + (n > 1 ? "s" : "");
   }
   return s.empty() ? "(no detections)" : s;
 }
@@ -42,17 +45,22 @@ Tensor keep_only(const Tensor& y_in, const std::vector<int>& keep_classes) {
   return y;
 }
 
-// The outputs of one image: label rows, the annotated image, the raw head output.
-void write_outputs(const std::filesystem::path& file, size_t n_files, cv::Mat& img, const ImagePrediction& p,
+// The outputs of one image or video frame: label rows, crops, the annotated picture, the raw head output.
+void write_outputs(const SourceFrame& f, size_t n_files, AnnotatedOutput& pictures, const ImagePrediction& p,
                    const PredictOptions& opt) {
+  const std::string stem = f.stem();
+  const cv::Mat& img = f.image;
   std::string txt;
   for (const auto& d : p.dets) txt += nn::yolo_txt_line(d, img.rows, img.cols) + "\n";
-  util::write_file_if_changed(opt.out / "labels" / (file.stem().string() + ".txt"), txt);
-  draw_detections(img, p.dets, opt.names);
-  data::write_image_atomic(opt.out / file.filename(), img);
+  util::write_file_if_changed(opt.out / "labels" / (stem + ".txt"), txt);
+  if (opt.save_crop)
+    for (const auto& d : p.dets) save_crop(opt.out, class_name(d.cls, opt.names), stem, img, d);
+  cv::Mat annotated = img.clone();
+  draw_detections(annotated, p.dets, opt.names, opt.line_width);
+  pictures.write(f, annotated);
   if (opt.save_raw.empty()) return;
   std::filesystem::path raw = opt.save_raw;
-  if (n_files > 1) raw = raw.parent_path() / (raw.stem().string() + "_" + file.stem().string() + ".npy");
+  if (n_files > 1 || f.is_video()) raw = raw.parent_path() / (raw.stem().string() + "_" + stem + ".npy");
   if (raw.has_parent_path()) std::filesystem::create_directories(raw.parent_path());
   save_npy(raw.string(), p.out.y);
 }
@@ -96,53 +104,40 @@ PredictSummary predict_files(Detector& det, const std::vector<std::filesystem::p
   po.input = {InputStyle::ultralytics, opt.imgsz, opt.rect};
   po.nms = opt.nms;
   PredictSummary sum;
-  for (size_t i = 0; i < files.size(); ++i) {
-    const std::string path = files[i].string();
-    const auto t0 = Clock::now();
-    // What is the image's own fault (missing, empty, corrupt, or so thin that
-    // a side scales to 0 pixels) is reported by name and skipped.
-    cv::Mat img;
-    NetworkInput in;
-    try {
-      img = data::read_image(path);
-      try {
-        in = prepare_input(img, po.input);
-      } catch (const std::exception& e) {
-        throw std::runtime_error("cannot use image '" + path + "': " + e.what());
-      }
-    } catch (const std::exception& e) {
-      std::fprintf(stderr, "image %zu/%zu %s: skipped: %s\n", i + 1, files.size(), path.c_str(), e.what());
-      sum.skipped.push_back(path + ": " + e.what());
-      continue;
-    }
-    const double ms_pre = ms(t0, Clock::now());
-    const ImagePrediction p = predict_input(det, std::move(in), po);
-    const auto t2 = Clock::now();
-    write_outputs(files[i], files.size(), img, p, opt);
-    sum.ms_pre += ms_pre;
-    sum.ms_inf += p.ms_inf;
-    sum.ms_post += p.ms_post + ms(t2, Clock::now());
-    sum.last_h = p.input.x.size(2);
-    sum.last_w = p.input.x.size(3);
-    ++sum.done;
-    if (log)
-      std::fprintf(log, "image %zu/%zu %s: %lldx%lld %s, %.1fms\n", i + 1, files.size(), path.c_str(),
-                   static_cast<long long>(sum.last_h), static_cast<long long>(sum.last_w),
-                   summary_line(p.dets, opt.names).c_str(), p.ms_inf);
-  }
+  AnnotatedOutput pictures(opt.out);
+  auto skip = [&](const std::filesystem::path& path, const std::string& why) {
+    std::fprintf(stderr, "%s: skipped: %s\n", path.string().c_str(), why.c_str());
+    sum.skipped.push_back(path.string() + ": " + why);
+  };
+  for_each_frame(
+      files,
+      [&](const SourceFrame& f, size_t i) {
+        const auto t0 = Clock::now();
+        // An image so thin that a side scales to 0 pixels is the image's fault: reported by name and skipped.
+        NetworkInput in;
+        try {
+          in = prepare_input(f.image, po.input);
+        } catch (const std::exception& e) {
+          skip(f.path, std::string("cannot use image '") + f.path.string() + "': " + e.what());
+          return;
+        }
+        const double ms_pre = ms(t0, Clock::now());
+        const ImagePrediction p = predict_input(det, std::move(in), po);
+        const auto t2 = Clock::now();
+        write_outputs(f, files.size(), pictures, p, opt);
+        sum.ms_pre += ms_pre;
+        sum.ms_inf += p.ms_inf;
+        sum.ms_post += p.ms_post + ms(t2, Clock::now());
+        sum.last_h = p.input.x.size(2);
+        sum.last_w = p.input.x.size(3);
+        ++sum.done;
+        if (log)
+          std::fprintf(log, "%s: %lldx%lld %s, %.1fms\n", f.describe(i, files.size()).c_str(),
+                       static_cast<long long>(sum.last_h), static_cast<long long>(sum.last_w),
+                       summary_line(p.dets, opt.names).c_str(), p.ms_inf);
+      },
+      skip);
   return sum;
-}
-
-std::vector<std::filesystem::path> list_sources(const std::string& source) {
-  const std::filesystem::path p(source);
-  if (std::filesystem::is_regular_file(p)) return {p};
-  if (!std::filesystem::is_directory(p)) throw std::runtime_error("source " + source + ": no such file or directory");
-  std::vector<std::filesystem::path> files;
-  for (const auto& e : std::filesystem::directory_iterator(p))
-    if (e.is_regular_file() && data::is_image_file(e.path())) files.push_back(e.path());
-  std::sort(files.begin(), files.end());
-  if (files.empty()) throw std::runtime_error("source " + source + ": no images found");
-  return files;
 }
 
 }  // namespace auxft::exporting

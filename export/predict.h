@@ -10,12 +10,16 @@
 // stages with the features pooled on the input-pixel boxes between 3 and 4
 // (personalize/features.h).
 //
-// predict_files (ultralytics predict, spec 8 and ecosystem 1.9), per image:
+// predict_files (ultralytics predict, spec 8 and ecosystem 1.9), per image or
+// video frame (sources: export/predict_source.h):
 //   <out>/<image file name>     the image with boxes, class names and scores
+//   <out>/<video stem>.mp4      a video's annotated frames
 //   <out>/labels/<stem>.txt     "class cx cy w h conf" rows, normalised
+//   <out>/crops/<name>/<stem>.jpg  with save_crop, each box (grown 2 % + 10 px)
 //   raw .npy (optional)         the head output [1, 4 + nc, N] float32
-// An image that cannot be read, or cannot be letterboxed (a side that scales
-// to 0 pixels, e.g. 4000x1), is reported and skipped; the rest go on.
+// (<stem> of a video frame: <video stem>_<frame>.) An image that cannot be
+// read, or cannot be letterboxed (a side that scales to 0 pixels, e.g.
+// 4000x1), and a video that does not open are reported and skipped; the rest go on.
 #pragma once
 
 #include <cstdio>
@@ -25,6 +29,7 @@
 
 #include "export/detector.h"
 #include "export/predict_input.h"
+#include "export/predict_source.h"
 #include "nn/yolo/postprocess.h"
 
 namespace auxft::exporting {
@@ -58,14 +63,16 @@ ImagePrediction predict_input(Detector& det, NetworkInput input, const PipelineO
 struct PredictOptions {
   int imgsz = 640;
   bool rect = false;              // minimal stride-32 rectangle instead of the imgsz square
-  nn::NmsOptions nms;             // conf 0.25, iou 0.7, max_det 300 by default
+  nn::NmsOptions nms;             // conf 0.25, iou 0.7, max_det 300; classes: keep only these (--classes)
   std::filesystem::path out;      // existing or creatable folder
   std::string save_raw;           // FILE.npy; FILE_<stem>.npy per image when several
   std::vector<std::string> names; // class names (missing ones print as class<i>)
+  int line_width = 0;             // box line width in pixels; 0 = ultralytics' default for the image size
+  bool save_crop = false;         // <out>/crops/<name>/<stem>.jpg per box
 };
 
 struct PredictSummary {
-  int done = 0;
+  int done = 0;                      // images and video frames processed
   std::vector<std::string> skipped;  // "path: reason" (unreadable or degenerate images)
   double ms_pre = 0, ms_inf = 0, ms_post = 0;  // totals over the done images
   int64_t last_h = 0, last_w = 0;             // network input shape of the last image
@@ -75,9 +82,5 @@ struct PredictSummary {
 // progress lines go to log (stdout by default), skipped files to stderr.
 PredictSummary predict_files(Detector& det, const std::vector<std::filesystem::path>& files,
                              const PredictOptions& opt, std::FILE* log = stdout);
-
-// An image file, or the image files of a folder (not recursive), sorted.
-// Throws std::runtime_error when there is nothing to process.
-std::vector<std::filesystem::path> list_sources(const std::string& source);
 
 }  // namespace auxft::exporting

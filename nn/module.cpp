@@ -1,6 +1,8 @@
 // Module registry, state-dict enumeration and loading (see nn/module.h).
 #include "nn/module.h"
 
+#include <algorithm>
+#include <atomic>
 #include <cstdio>
 #include <map>
 #include <sstream>
@@ -17,7 +19,19 @@ std::string join(const std::string& prefix, const std::string& name) {
   return prefix.empty() ? name : prefix + "." + name;
 }
 bool is_float(DType dt) { return dt == DType::f32 || dt == DType::f64; }
+
+std::atomic<bool> g_verbose_load_errors{false};
+
+// "\n  <label>: <name>" for the first 3 names (all when verbose), then how many more.
+void list_names(std::ostringstream& os, const char* label, const std::vector<std::string>& names) {
+  const size_t shown = verbose_load_errors() ? names.size() : std::min<size_t>(names.size(), 3);
+  for (size_t i = 0; i < shown; ++i) os << "\n  " << label << ": " << names[i];
+  if (shown < names.size()) os << "\n  ... and " << names.size() - shown << " more " << label << " (--verbose lists all)";
+}
 }  // namespace
+
+void set_verbose_load_errors(bool verbose) { g_verbose_load_errors = verbose; }
+bool verbose_load_errors() { return g_verbose_load_errors; }
 
 std::string LoadReport::summary() const {
   std::ostringstream os;
@@ -113,11 +127,12 @@ LoadReport Module::load_state_dict(const NamedTensors& entries, LoadMode mode, c
     os << "load_state_dict: " << source << " does not match the model (" << rep.missing.size()
        << " missing, " << rep.unexpected.size() << " unexpected, " << rep.mismatched.size()
        << " wrong shape)";
+    std::vector<std::string> shapes;
     for (const auto& m : rep.mismatched)
-      os << "\n  shape mismatch: " << m.name << " expected " << shape_str(m.expected) << " found "
-         << shape_str(m.found);
-    for (const auto& n : rep.missing) os << "\n  missing: " << n;
-    for (const auto& n : rep.unexpected) os << "\n  unexpected: " << n;
+      shapes.push_back(m.name + " expected " + shape_str(m.expected) + " found " + shape_str(m.found));
+    list_names(os, "shape mismatch", shapes);
+    list_names(os, "missing", rep.missing);
+    list_names(os, "unexpected", rep.unexpected);
     throw std::runtime_error(os.str());
   }
   NoGradGuard no_grad;

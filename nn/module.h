@@ -61,6 +61,12 @@ struct LoadReport {
 
 enum class LoadMode { strict, partial };
 
+// A strict load's error lists the first 3 names of each kind (missing,
+// unexpected, wrong shape) and counts the rest; verbose (the CLI's
+// --verbose) lists every one. Process-wide.
+void set_verbose_load_errors(bool verbose);
+bool verbose_load_errors();
+
 class Module {
  public:
   Module() = default;

@@ -37,6 +37,7 @@ FeatureExtractor::FeatureExtractor(exporting::Detector& model, const FeatureOpti
     throw std::invalid_argument("features " + to_string(opt.kind) + ": needs an oracle (--oracle)");
   if (opt.kind == FeatureKind::auxft && !model.has_translator())
     throw std::invalid_argument("features auxft: " + model.path() + " has no Translator (fmap*) tensors");
+  if (opt.kind == FeatureKind::last || opt.kind == FeatureKind::concat) model.require_features("features " + to_string(opt.kind));
   if (needs_oracle(opt.kind)) opt_.pool = PoolMode::mean;  // the reference's oracles always mean-pool
 }
 

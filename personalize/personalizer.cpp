@@ -91,10 +91,15 @@ const StoreInstance& Personalizer::enroll(const exporting::NetworkInput& in, con
 
 std::vector<PersonalDetection> Personalizer::detect(const exporting::NetworkInput& in, float conf, float iou_thr,
                                                     bool consider_coarse) {
-  check_input(in);
   nn::NmsOptions nms;
   nms.conf = conf;
   nms.iou = iou_thr;
+  return detect(in, nms, consider_coarse);
+}
+
+std::vector<PersonalDetection> Personalizer::detect(const exporting::NetworkInput& in, const nn::NmsOptions& nms,
+                                                    bool consider_coarse) {
+  check_input(in);
   std::vector<nn::Detection> dets = fx_.run(in, nms).on_input;
   ConditionalLearner learner(consider_coarse);
   learner.load(store_.prototypes(consider_coarse));
@@ -102,7 +107,18 @@ std::vector<PersonalDetection> Personalizer::detect(const exporting::NetworkInpu
   for (nn::Detection& d : dets) {
     PixelBox b{d.x1, d.y1, d.x2, d.y2};
     PersonalDetection p;
-    p.fine = store_.instances.empty() ? kNoFine : learner.classify(fx_.vector(b), d.cls);
+    if (!store_.instances.empty()) {
+      const std::vector<float> v = fx_.vector(b);
+      p.fine = learner.classify(v, d.cls);
+      bool any = false;  // an instance of this coarse class: the score is the best similarity among them
+      for (const StoreInstance& s : store_.instances) {
+        if (s.coarse != d.cls) continue;
+        const float sim = 1.0f - distance(Distance::cos, v.data(), s.mean.data(), store_.dim);
+        if (p.fine == kNoFine ? (!any || sim > p.score) : s.fine == p.fine) p.score = sim;
+        any = true;
+      }
+      p.fallback = any && p.fine == kNoFine;
+    }
     d.x1 = b.x0, d.y1 = b.y0, d.x2 = b.x1, d.y2 = b.y1;  // oracle-multi rounds the box it pooled
     const StoreInstance* s = p.fine == kNoFine ? nullptr : store_.find_fine(p.fine);
     p.label = s ? s->name : model_.names().at(static_cast<size_t>(d.cls));

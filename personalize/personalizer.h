@@ -28,6 +28,14 @@ struct PersonalDetection {
   nn::Detection det;   // in original image pixels; cls = the detector's coarse class
   int fine = kNoFine;  // the store's instance, or kNoFine
   std::string label;   // the instance name, else the coarse class name
+  // The match score: cosine similarity (1 - cos distance, in [-1, 1]) of the
+  // detection's vector to the matched instance's prototype; for a coarse
+  // detection, to the nearest instance of its coarse class (0 when none).
+  float score = 0;
+  // A coarse detection of a class that has enrolled instances: the coarse
+  // fallback won (--coarse). False for classes nothing was enrolled under.
+  bool fallback = false;
+  bool personal() const { return fine != kNoFine; }
 };
 
 class Personalizer {
@@ -49,6 +57,9 @@ class Personalizer {
   // Detections (NMS at conf / iou) with their personal labels, boxes in the image's pixels.
   std::vector<PersonalDetection> detect(const exporting::NetworkInput& in, float conf = 0.25f, float iou = 0.7f,
                                         bool consider_coarse = false);
+  // The same with every NMS option (e.g. nms.classes: keep only these coarse classes).
+  std::vector<PersonalDetection> detect(const exporting::NetworkInput& in, const nn::NmsOptions& nms,
+                                        bool consider_coarse);
   int imgsz() const { return imgsz_; }
 
  private:

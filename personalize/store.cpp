@@ -5,11 +5,13 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -50,7 +52,43 @@ std::optional<int64_t> bounded_integer(const json& e, const char* key, const std
   return v.get<int64_t>();
 }
 
+std::string instance_list(const std::vector<StoreInstance>& instances) {
+  if (instances.empty()) return "the store is empty";
+  std::string s = "instances:";
+  for (const StoreInstance& i : instances) s += " '" + i.name + "'";
+  return s;
+}
+
 }  // namespace
+
+std::string utc_timestamp() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char buf[32];
+  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
+  return buf;
+}
+
+const StoreInstance* PrototypeStore::find(const std::string& name) const {
+  for (const StoreInstance& s : instances)
+    if (s.name == name) return &s;
+  return nullptr;
+}
+
+void PrototypeStore::remove(const std::string& name) {
+  const auto it = std::find_if(instances.begin(), instances.end(), [&](const StoreInstance& s) { return s.name == name; });
+  if (it == instances.end()) throw StoreError("no instance '" + name + "' (" + instance_list(instances) + ")");
+  instances.erase(it);
+}
+
+void PrototypeStore::rename(const std::string& from, const std::string& to) {
+  if (to.empty()) throw StoreError("rename '" + from + "': empty new name");
+  if (!find(from)) throw StoreError("no instance '" + from + "' (" + instance_list(instances) + ")");
+  if (from != to && find(to)) throw StoreError("rename '" + from + "': an instance '" + to + "' exists already");
+  for (StoreInstance& s : instances)
+    if (s.name == from) s.name = to;
+}
 
 const StoreInstance& PrototypeStore::enroll(const std::string& name, int coarse, const std::string& coarse_name,
                                             const std::vector<float>& v) {
@@ -72,6 +110,7 @@ const StoreInstance& PrototypeStore::enroll(const std::string& name, int coarse,
       running_mean_update(p, v);
       s.count = p.count;
       s.mean = p.mean;
+      s.updated = utc_timestamp();
       return s;
     }
   int64_t next = 0;  // int64: fine + 1 of an instance built in memory may not fit an int
@@ -79,7 +118,8 @@ const StoreInstance& PrototypeStore::enroll(const std::string& name, int coarse,
   if (next >= kMaxFine)
     throw StoreError("enroll '" + name + "': no fine id left (the next would be " + std::to_string(next) +
                      ", fine ids are < " + std::to_string(kMaxFine) + ")");
-  instances.push_back({name, static_cast<int>(next), coarse, coarse_name, 1, v});
+  const std::string now = utc_timestamp();
+  instances.push_back({name, static_cast<int>(next), coarse, coarse_name, 1, now, now, v});
   return instances.back();
 }
 
@@ -117,13 +157,13 @@ void PrototypeStore::save(const std::string& path) const {
   j["pool"] = pool;
   j["dim"] = dim;
   j["instances"] = json::array();
-  for (const StoreInstance& s : instances)
-    j["instances"].push_back({{"name", s.name},
-                              {"fine", s.fine},
-                              {"coarse", s.coarse},
-                              {"coarse_name", s.coarse_name},
-                              {"count", s.count},
-                              {"mean", s.mean}});
+  for (const StoreInstance& s : instances) {
+    json e = {{"name", s.name}, {"fine", s.fine}, {"coarse", s.coarse}, {"coarse_name", s.coarse_name}, {"count", s.count}};
+    if (!s.enrolled.empty()) e["enrolled"] = s.enrolled;
+    if (!s.updated.empty()) e["updated"] = s.updated;
+    e["mean"] = s.mean;
+    j["instances"].push_back(std::move(e));
+  }
   const std::filesystem::path target(path);
   if (target.has_parent_path()) std::filesystem::create_directories(target.parent_path());
   try {
@@ -169,6 +209,8 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
       i.coarse = static_cast<int>(integer("coarse", "coarse class", 0, INT_MAX));
       i.count = integer("count", "count", 1, kMaxCount);
       i.coarse_name = e.value("coarse_name", "");
+      i.enrolled = e.value("enrolled", "");
+      i.updated = e.value("updated", "");
       i.mean = e.at("mean").get<std::vector<float>>();
       if (!fines.insert(i.fine).second) fail(who + ": fine id " + std::to_string(i.fine) + " repeated");
       if (static_cast<int64_t>(i.mean.size()) != s.dim)

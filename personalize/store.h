@@ -6,7 +6,10 @@
 //   {"format": "auxft-prototypes-1", "model_sha256": "...", "features": "auxft",
 //    "pool": "mean", "dim": 384,
 //    "instances": [{"name": "my mug", "fine": 0, "coarse": 3, "coarse_name": "mug",
-//                   "count": 2, "mean": [ ... dim floats ... ]}, ...]}
+//                   "count": 2, "enrolled": "2025-01-31T09:12:03Z", "updated": "...",
+//                   "mean": [ ... dim floats ... ]}, ...]}
+// ("enrolled" / "updated": UTC, first and last enrolment; optional, older
+// stores lack them.)
 //
 // save() writes <path>.tmp.<pid> then renames it over path (atomic on POSIX:
 // a reader sees the old or the new file, never half of one). load() validates
@@ -45,8 +48,12 @@ struct StoreInstance {
   int coarse = 0;
   std::string coarse_name;
   int64_t count = 0;
+  std::string enrolled, updated;  // UTC ISO 8601, empty when not stored
   std::vector<float> mean;
 };
+
+// Now as "YYYY-MM-DDTHH:MM:SSZ" (UTC).
+std::string utc_timestamp();
 
 class PrototypeStore {
  public:
@@ -73,6 +80,13 @@ class PrototypeStore {
   // rebuilt as count-weighted means per coarse class when with_fallback).
   std::vector<Prototype> prototypes(bool with_fallback) const;
   const StoreInstance* find_fine(int fine) const;
+  const StoreInstance* find(const std::string& name) const;
+  // Drops the instance `name` (the others keep their fine ids). Throws
+  // StoreError listing the instances when there is none of that name.
+  void remove(const std::string& name);
+  // Renames `from` to `to`. Throws StoreError when `from` is missing, `to`
+  // is empty or already taken.
+  void rename(const std::string& from, const std::string& to);
 
   void save(const std::string& path) const;
   static PrototypeStore load(const std::string& path);

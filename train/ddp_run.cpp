@@ -64,7 +64,8 @@ void freeze_batch_norm(TrainingModel& m) {
 // Rank 0 resolves (increments) the run directory; the others take its name.
 void Run::resolve_run_dir() {
   std::string dir;
-  if (world_.is_main()) dir = (opt_.resume ? fs::path(opt_.out) : util::increment_run_dir(opt_.out, opt_.exist_ok)).string();
+  if (world_.is_main())
+    dir = (opt_.resume ? fs::path(opt_.out) : util::increment_run_dir(run_dir_base(opt_), opt_.exist_ok)).string();
   world_.broadcast(dir);
   dir_ = dir;
   opt_.out = dir_.string();
@@ -111,10 +112,11 @@ NamedValues Run::ddp_forward_backward(const TrainBatch* b, int64_t epoch, int64_
   const double s_r = b ? std::max(loss.target_score_sum, 1.0) : 0.0;
   double sums[6] = {b ? loss.target_score_sum : 0.0, n_r, 0, 0, 0, 0};
   for (int i = 0; b && i < 3; ++i) sums[2 + i] = loss.items[static_cast<size_t>(i)].second * s_r;
-  if (b) sums[5] = loss.items[3].second * n_r;
+  if (b && model_.translator) sums[5] = loss.items[3].second * n_r;
   world_.allreduce_sum(sums, 6);  // also: every rank sees a non-finite loss of any rank
   const double S = std::max(sums[0], 1.0);
-  NamedValues items = {{"box", sums[2] / S}, {"cls", sums[3] / S}, {"dfl", sums[4] / S}, {"distill", sums[1] > 0 ? sums[5] / sums[1] : 0.0}};
+  NamedValues items = {{"box", sums[2] / S}, {"cls", sums[3] / S}, {"dfl", sums[4] / S}};
+  if (model_.translator) items.emplace_back("distill", sums[1] > 0 ? sums[5] / sums[1] : 0.0);
   double value = 0;
   for (const auto& kv : items) value += kv.second;
   if (hooks_.on_loss) hooks_.on_loss(epoch, it, value);

@@ -95,7 +95,10 @@ void DetectionMetrics::add_image(const std::vector<Prediction>& preds, const std
 
 ApResult DetectionMetrics::compute() const { return ap_per_class(tp_, conf_, pred_cls_, target_cls_); }
 
-double compute_ap(const std::vector<double>& recall, const std::vector<double>& precision) {
+double curve_x(int g) { return g / static_cast<double>(kCurvePoints - 1); }
+
+double compute_ap(const std::vector<double>& recall, const std::vector<double>& precision,
+                  std::vector<double>* pr_curve) {
   std::vector<double> mrec{0.0}, mpre{1.0};
   mrec.insert(mrec.end(), recall.begin(), recall.end());
   mpre.insert(mpre.end(), precision.begin(), precision.end());
@@ -111,7 +114,26 @@ double compute_ap(const std::vector<double>& recall, const std::vector<double>& 
     if (i > 0) ap += 0.5 * (y + prev) * 0.01;
     prev = y;
   }
+  if (pr_curve) {  // np.interp(px, mrec, mpre)
+    pr_curve->resize(kCurvePoints);
+    for (int g = 0; g < kCurvePoints; ++g) (*pr_curve)[g] = interp(curve_x(g), mrec, mpre, mpre.front(), mpre.back());
+  }
   return ap;
+}
+
+std::vector<double> smooth_box(const std::vector<double>& y, double fraction) {
+  if (y.empty()) return {};
+  const int nf = static_cast<int>(std::lround(static_cast<double>(y.size()) * fraction * 2)) / 2 + 1;
+  std::vector<double> padded(nf / 2, y.front());
+  padded.insert(padded.end(), y.begin(), y.end());
+  padded.insert(padded.end(), nf / 2, y.back());
+  std::vector<double> out(y.size());
+  for (size_t g = 0; g < y.size(); ++g) {
+    double s = 0;
+    for (int k = 0; k < nf; ++k) s += padded[g + k];
+    out[g] = s / nf;
+  }
+  return out;
 }
 
 ApResult ap_per_class(const std::vector<std::array<bool, kIouThresholds>>& tp, const std::vector<double>& conf,
@@ -126,12 +148,16 @@ ApResult ap_per_class(const std::vector<std::array<bool, kIouThresholds>>& tp, c
   const size_t nc = res.classes.size();
   if (nc == 0) return res;
   // Curves on a 1000-point confidence grid, for P / R at the best F1.
-  constexpr int kGrid = 1000;
-  std::vector<std::vector<double>> p_curve(nc, std::vector<double>(kGrid, 0.0)), r_curve = p_curve;
+  constexpr int kGrid = kCurvePoints;
+  res.p_curve.assign(nc, std::vector<double>(kGrid, 0.0));
+  res.r_curve = res.pr_curve = res.p_curve;
+  std::vector<std::vector<double>>& p_curve = res.p_curve;
+  std::vector<std::vector<double>>& r_curve = res.r_curve;
   res.ap.assign(nc, {});
   for (size_t ci = 0; ci < nc; ++ci) {
     const int64_t c = res.classes[ci];
     const double n_l = static_cast<double>(std::count(target_cls.begin(), target_cls.end(), c));
+    res.instances.push_back(static_cast<int64_t>(n_l));
     std::vector<size_t> idx;
     for (size_t k : order)
       if (pred_cls[k] == c) idx.push_back(k);
@@ -147,13 +173,13 @@ ApResult ap_per_class(const std::vector<std::array<bool, kIouThresholds>>& tp, c
         recall.push_back(tpc / (n_l + 1e-16));
         precision.push_back(tpc / (tpc + fpc));
       }
-      res.ap[ci][t] = compute_ap(recall, precision);
+      res.ap[ci][t] = compute_ap(recall, precision, t == 0 ? &res.pr_curve[ci] : nullptr);
       if (t == 0) {
         // np.interp(-px, -conf, curve, left=...): conf is descending, so -conf ascends.
         std::vector<double> neg_conf;
         for (double v : confs) neg_conf.push_back(-v);
         for (int g = 0; g < kGrid; ++g) {
-          const double px = g / static_cast<double>(kGrid - 1);
+          const double px = curve_x(g);
           r_curve[ci][g] = interp(-px, neg_conf, recall, 0.0, recall.back());
           p_curve[ci][g] = interp(-px, neg_conf, precision, 1.0, precision.back());
         }
@@ -161,27 +187,22 @@ ApResult ap_per_class(const std::vector<std::array<bool, kIouThresholds>>& tp, c
     }
   }
   // Mean F1 over classes, smoothed with a 101-tap box filter (edges padded), argmax.
+  res.f1_curve.assign(nc, std::vector<double>(kGrid, 0.0));
   std::vector<double> f1_mean(kGrid, 0.0);
   for (size_t ci = 0; ci < nc; ++ci)
     for (int g = 0; g < kGrid; ++g) {
       const double p = p_curve[ci][g], r = r_curve[ci][g];
-      f1_mean[g] += 2 * p * r / (p + r + 1e-16) / static_cast<double>(nc);
+      res.f1_curve[ci][g] = 2 * p * r / (p + r + 1e-16);
+      f1_mean[g] += res.f1_curve[ci][g] / static_cast<double>(nc);
     }
-  const int nf = static_cast<int>(std::lround(kGrid * 0.1 * 2)) / 2 + 1;  // 101
-  std::vector<double> padded(nf / 2, f1_mean.front());
-  padded.insert(padded.end(), f1_mean.begin(), f1_mean.end());
-  padded.insert(padded.end(), nf / 2, f1_mean.back());
+  const std::vector<double> f1_smooth = smooth_box(f1_mean, 0.1);
   int best = 0;
   double best_v = -1;
-  for (int g = 0; g < kGrid; ++g) {
-    double s = 0;
-    for (int k = 0; k < nf; ++k) s += padded[g + k];
-    s /= nf;
-    if (s > best_v) {
-      best_v = s;
+  for (int g = 0; g < kGrid; ++g)
+    if (f1_smooth[g] > best_v) {
+      best_v = f1_smooth[g];
       best = g;
     }
-  }
   for (size_t ci = 0; ci < nc; ++ci) {
     const double p = p_curve[ci][best], r = r_curve[ci][best];
     res.precision.push_back(p);

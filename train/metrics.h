@@ -44,7 +44,17 @@ struct ApResult {
   std::vector<double> precision, recall, f1;           // per class at the best-F1 confidence
   double mp = 0, mr = 0;                               // mean P, R
   double map50 = 0, map75 = 0, map50_95 = 0;
+  // The plots' curves (ultralytics ap_per_class(plot=True)), per class on the
+  // kCurvePoints grid px = linspace(0, 1, 1000): P, R and F1 over confidence
+  // px, and the PR curve (the precision envelope at recall px, IoU 0.5).
+  // A class without predictions has all-zero curves.
+  std::vector<std::vector<double>> p_curve, r_curve, f1_curve, pr_curve;
+  std::vector<int64_t> instances;                      // labels per class
 };
+
+constexpr int kCurvePoints = 1000;
+// px[g] = g / 999, the curves' grid.
+double curve_x(int g);
 
 // Accumulates per-image statistics over a data set, then scores them.
 class DetectionMetrics {
@@ -65,6 +75,12 @@ ApResult ap_per_class(const std::vector<std::array<bool, kIouThresholds>>& tp, c
                       const std::vector<int64_t>& pred_cls, const std::vector<int64_t>& target_cls);
 
 // compute_ap: recall/precision curve -> AP (101-point trapezoid on the envelope).
-double compute_ap(const std::vector<double>& recall, const std::vector<double>& precision);
+// pr_curve (when given): the envelope interpolated at the kCurvePoints recalls.
+double compute_ap(const std::vector<double>& recall, const std::vector<double>& precision,
+                  std::vector<double>* pr_curve = nullptr);
+
+// ultralytics' smooth(y, f): a box filter of round(n f 2) / 2 * 2 + 1 taps,
+// the ends padded with the end values (f 0.1: the P/R pick, 0.05: the plots).
+std::vector<double> smooth_box(const std::vector<double>& y, double fraction);
 
 }  // namespace auxft::train

@@ -85,6 +85,14 @@ class Run {
   bool repair_best(int64_t epoch);
   void ensure_best_exists();
   void resume();
+  // Issue 14: --save-period's weights/epochN copy, --patience's early stop
+  // (agreed by every rank), and the removal of a run directory that this run
+  // made and left with no checkpoint (a failure before the first epoch).
+  void save_period_copy(int64_t epoch);
+  bool stop_early(bool validated, int64_t epoch);
+ public:
+  void remove_unused_run_dir() noexcept;
+ private:
   void train_epoch(int64_t epoch, EpochSummary& s);
   // b: this rank's share of the global batch; null only for a data-parallel
   // rank whose share is empty (it still takes part in the all-reduce).
@@ -106,6 +114,7 @@ class Run {
   std::unique_ptr<GradientReducer> reducer_;  // data-parallel only
   double backward_s_ = 0;                     // data-parallel: time in backward, for the summary
   fs::path dir_;
+  bool made_dir_ = false;  // dir_ did not exist before this run
   data::DataYaml yaml_;
   TrainingModel model_;
   TrainOnly train_only_ = TrainOnly::all;

@@ -238,6 +238,39 @@ void Run::ensure_best_exists() {
                static_cast<long long>(opt_.epochs), best.string().c_str());
 }
 
+void Run::save_period_copy(int64_t epoch) {
+  if (opt_.save_period <= 0 || epoch % opt_.save_period != 0) return;
+  write_model_file(dir_ / "weights" / ("epoch" + std::to_string(epoch) + ".safetensors"), epoch);
+}
+
+// As ultralytics' EarlyStopping, on validated epochs: `patience` epochs after
+// the best one (the epoch best.safetensors holds) without a better fitness.
+// Rank 0 decides and tells the others, which wait for it in the broadcast.
+bool Run::stop_early(bool validated, int64_t epoch) {
+  if (opt_.patience <= 0 || epoch >= opt_.epochs) return false;
+  int64_t stop = world_.is_main() && validated && best_epoch_ > 0 && epoch - best_epoch_ >= opt_.patience;
+  if (distributed()) world_.broadcast(&stop, sizeof stop);
+  if (stop && world_.is_main())
+    std::fprintf(stderr,
+                 "train: stopping early after epoch %lld: no better fitness in the last %lld epochs (best: epoch "
+                 "%lld, fitness %.4g, in best.safetensors; --patience %lld, 0 = never stop)\n",
+                 static_cast<long long>(epoch), static_cast<long long>(epoch - best_epoch_),
+                 static_cast<long long>(best_epoch_), best_fitness_, static_cast<long long>(opt_.patience));
+  return stop != 0;
+}
+
+// A run directory is kept once it holds a file in weights/ (a checkpoint, or
+// the weights a NaN stop saved); one that exists from before is never removed.
+void Run::remove_unused_run_dir() noexcept {
+  if (!made_dir_ || !world_.is_main()) return;
+  std::error_code ec;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir_ / "weights", ec))
+    if (e.is_regular_file(ec)) return;
+  if (fs::remove_all(dir_, ec) > 0 && !ec)
+    std::fprintf(stderr, "train: removed %s (made by this run, which stopped before its first checkpoint)\n",
+                 dir_.string().c_str());
+}
+
 void Run::resume() {
   const fs::path state = weights_file("last_state.safetensors");
   if (!fs::exists(state))

@@ -11,6 +11,7 @@
 #include <cstdint>
 
 #include "train/optimizer.h"
+#include "train/train_options.h"
 
 namespace auxft::train {
 
@@ -21,6 +22,15 @@ struct WarmupCosine {
   double factor(int64_t k) const;
   // Sets every group's lr and weight_decay for step k from its base values.
   void apply(Optimizer& opt, int64_t k) const;
+  // The largest factor over the run's steps 0..total_iters.
+  double peak_factor() const;
 };
+
+// The warm-up of a run of total_iters steps. The reference's 1000 iterations
+// stay when they are at most a fifth of the run (the lr then reaches >= 0.9 of
+// --lr); in a shorter run, unless --warmup-iters was given, the warm-up is a
+// tenth of the run (lr peaks near --lr). With `say`, a changed or too-long
+// warm-up is reported on stderr.
+int64_t warmup_for_run(const TrainOptions& o, int64_t total_iters, bool say);
 
 }  // namespace auxft::train

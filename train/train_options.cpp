@@ -3,13 +3,16 @@
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <stdexcept>
 
 #include "nn/translator.h"
 #include "oracle/oracle.h"
 #include "util/atomic_file.h"
+#include "util/threads.h"
 
 namespace auxft::train {
 
@@ -31,6 +34,7 @@ OptionCheck existing_file() { return check_of(OptionCheck::kExistingFile); }
 OptionCheck positive() { return check_of(OptionCheck::kPositive); }
 OptionCheck thread_count() { return check_of(OptionCheck::kThreadCount); }
 OptionCheck range(double lo, double hi) { return check_of(OptionCheck::kRange, lo, hi); }
+OptionCheck at_least(double lo) { return check_of(OptionCheck::kAtLeast, lo); }
 OptionCheck finite(double min, bool min_allowed, double max = INFINITY) {
   return check_of(OptionCheck::kFinite, min, max, min_allowed);
 }
@@ -76,16 +80,12 @@ const std::vector<const TrainOptionInfo*>& args_yaml_options() {
   return sorted;
 }
 
-std::string g17(double v) {
-  char buf[64];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
-}
-
+// The shortest text that reads back to v ("0.7", not "0.69999999999999996";
+// %g-style: "0.0001", "1e-05").
 std::string shortest(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%g", v);
-  return buf;
+  char buf[64];
+  const auto res = std::to_chars(buf, buf + sizeof buf, v, std::chars_format::general);
+  return std::string(buf, res.ptr);
 }
 
 // "a, b or c".
@@ -115,7 +115,31 @@ void check_finite(const TrainOptionInfo& info, double v) {
   const std::string want =
       std::isfinite(c.max) ? (c.min_allowed ? "in [" : "in (") + shortest(c.min) + ", " + shortest(c.max) + "]"
                            : std::string("a finite number ") + (c.min_allowed ? ">= " : "> ") + shortest(c.min);
-  throw std::invalid_argument("train: --" + std::string(info.cli) + " must be " + want + ", got " + g17(v));
+  throw std::invalid_argument("train: --" + std::string(info.cli) + " must be " + want + ", got " + shortest(v));
+}
+
+int64_t integer_value(const TrainOptions& o, const TrainOptionInfo& info) {
+  if (auto f = std::get_if<int64_t TrainOptions::*>(&info.field)) return o.**f;
+  const uint64_t v = o.*std::get<uint64_t TrainOptions::*>(info.field);
+  return v > static_cast<uint64_t>(std::numeric_limits<int64_t>::max()) ? -1 : static_cast<int64_t>(v);
+}
+
+void check_integer(const TrainOptionInfo& info, int64_t v) {
+  const std::string why = integer_rule_error(info.check, v);
+  if (!why.empty()) throw std::invalid_argument("train: --" + std::string(info.cli) + " " + std::to_string(v) + ": " + why);
+}
+
+// The rules that join options. A multiple of 32 fits every stride (8, 16,
+// 32); the online oracle also needs whole 14-pixel patches.
+void check_image_size(const TrainOptions& o) {
+  const std::string size = "train: --imgsz " + std::to_string(o.imgsz) + ": ";
+  const bool online_oracle = o.distill && o.oracle_cache.empty();
+  if (online_oracle && o.imgsz % 224 != 0)
+    throw std::invalid_argument(size + "with an oracle the size must be a multiple of 32 and 14 (224, 448, 672)");
+  if (o.imgsz % 32 != 0)
+    throw std::invalid_argument(size + "the size must be a multiple of 32, the largest YOLOv8 stride (e.g. " +
+                                std::to_string(std::max<int64_t>(32, o.imgsz / 32 * 32)) + " or " +
+                                std::to_string(o.imgsz / 32 * 32 + 32) + ")");
 }
 
 void check_choice(const TrainOptionInfo& info, const std::string& v) {
@@ -178,12 +202,12 @@ TrainOptions options_from_args(const YAML::Node& y, const std::string& file, Tra
   return base;
 }
 
-// "--workers", as the resume error names them.
+// "--workers, --patience and --save-period", as the resume error names them.
 std::string may_change_on_resume() {
   std::vector<std::string> names;
   for (const TrainOptionInfo& info : train_option_table())
-    if (info.has(kMayChangeOnResume)) names.push_back(info.cli);
-  return joined(names, "--", " and ");
+    if (info.has(kMayChangeOnResume)) names.push_back("--" + std::string(info.cli));
+  return joined(names, "", ", ");
 }
 
 }  // namespace
@@ -193,12 +217,40 @@ const std::vector<TrainOptionInfo>& train_option_table() {
   return table;
 }
 
+std::string integer_rule_error(const OptionCheck& c, int64_t v) {
+  switch (c.kind) {
+    case OptionCheck::kPositive: return v >= 1 ? "" : "must be >= 1";
+    case OptionCheck::kAtLeast: return v >= static_cast<int64_t>(c.min) ? "" : "must be >= " + shortest(c.min);
+    case OptionCheck::kRange:
+      return v >= static_cast<int64_t>(c.min) && v <= static_cast<int64_t>(c.max)
+                 ? ""
+                 : "must be in [" + shortest(c.min) + ", " + shortest(c.max) + "]";
+    default: return "";
+  }
+}
+
 void check_options(const TrainOptions& o) {
   for (const TrainOptionInfo& info : train_option_table()) {
-    if (info.check.kind == OptionCheck::kFinite) check_finite(info, o.*std::get<double TrainOptions::*>(info.field));
-    if (info.check.kind == OptionCheck::kChoices)
-      check_choice(info, o.*std::get<std::string TrainOptions::*>(info.field));
+    switch (info.check.kind) {
+      case OptionCheck::kFinite: check_finite(info, o.*std::get<double TrainOptions::*>(info.field)); break;
+      case OptionCheck::kChoices: check_choice(info, o.*std::get<std::string TrainOptions::*>(info.field)); break;
+      case OptionCheck::kPositive:
+      case OptionCheck::kAtLeast:
+      case OptionCheck::kRange: check_integer(info, integer_value(o, info)); break;
+      case OptionCheck::kThreadCount: {
+        const std::string why = util::thread_count_error(integer_value(o, info));
+        if (!why.empty()) throw std::invalid_argument("train: " + spoken(info.member) + " " + why);
+        break;
+      }
+      case OptionCheck::kExistingFile:  // the CLI checks; the readers name a missing file (DataYaml, Checkpoint)
+      case OptionCheck::kNone: break;
+    }
   }
+  check_image_size(o);
+}
+
+std::string run_dir_base(const TrainOptions& o) {
+  return o.out.empty() ? (fs::path(o.project) / o.name).string() : o.out;
 }
 
 std::string args_yaml_text(const TrainOptions& o) {
@@ -209,8 +261,11 @@ std::string args_yaml_text(const TrainOptions& o) {
     e << YAML::Key << info->yaml << YAML::Value;
     std::visit(
         [&](auto field) {
-          if constexpr (std::is_same_v<std::remove_cvref_t<decltype(o.*field)>, std::string>)
+          using T = std::remove_cvref_t<decltype(o.*field)>;
+          if constexpr (std::is_same_v<T, std::string>)
             e << (info->yaml_prefix + o.*field);
+          else if constexpr (std::is_same_v<T, double>)
+            e << shortest(o.*field);  // yaml-cpp writes 17 digits; the shortest form reads back the same
           else
             e << o.*field;
         },
@@ -222,7 +277,60 @@ std::string args_yaml_text(const TrainOptions& o) {
 
 void write_args_yaml(const std::string& path, const TrainOptions& o) { util::write_file_atomic(path, args_yaml_text(o)); }
 
-TrainOptions resume_options(const TrainOptions& given) {
+namespace {
+
+// The run a --resume argument names: the directory, or the one above weights/.
+fs::path run_of_resume_argument(const std::string& arg) {
+  const fs::path p(arg);
+  if (fs::is_directory(p)) return p;
+  if (!fs::exists(p))
+    throw std::runtime_error("train --resume " + arg + ": no such run directory or file");
+  const fs::path weights = p.parent_path();
+  if (weights.filename() != "weights")
+    throw std::runtime_error("train --resume " + arg + ": a file must lie in a run's weights/ folder (e.g. "
+                             "runs/detect/train/weights/last.safetensors); or name the run directory");
+  return weights.parent_path().empty() ? fs::path(".") : weights.parent_path();
+}
+
+// As ultralytics' get_latest_run: the run under `project` whose resume state is newest.
+fs::path newest_run_under(const fs::path& project) {
+  fs::path best;
+  fs::file_time_type best_time{};
+  std::error_code ec;
+  for (const fs::directory_entry& d : fs::directory_iterator(project, ec)) {
+    const fs::path state = d.path() / "weights" / "last_state.safetensors";
+    if (!fs::is_regular_file(state, ec)) continue;
+    const fs::file_time_type t = fs::last_write_time(state, ec);
+    if (!ec && (best.empty() || t > best_time)) best = d.path(), best_time = t;
+  }
+  if (best.empty())
+    throw std::runtime_error("train --resume: no run with weights/last_state.safetensors under " + project.string() +
+                             " (name one: --resume RUN_DIR)");
+  return best;
+}
+
+// Whether the value given for info differs from the run's (saved, over given).
+bool differs(const TrainOptionInfo& info, const TrainOptions& run, const TrainOptions& given) {
+  return std::visit(
+      [&](auto field) {
+        using T = std::remove_cvref_t<decltype(given.*field)>;
+        if constexpr (std::is_same_v<T, std::string>) return !same_arg(run.*field, given.*field, info.has(kPath));
+        else return !(run.*field == given.*field);
+      },
+      info.field);
+}
+
+}  // namespace
+
+std::string run_to_resume(const TrainOptions& given) {
+  if (!given.resume_from.empty()) return run_of_resume_argument(given.resume_from).string();
+  if (!given.out.empty()) return given.out;  // its default is "" (--project/--name)
+  return newest_run_under(given.project).string();
+}
+
+TrainOptions resume_options(const TrainOptions& given_in) {
+  TrainOptions given = given_in;
+  given.out = run_to_resume(given_in);
   const std::string file = (fs::path(given.out) / "args.yaml").string();
   if (!fs::exists(file))
     throw std::runtime_error("train --resume: " + file + " missing: " + given.out +
@@ -234,22 +342,23 @@ TrainOptions resume_options(const TrainOptions& given) {
   } catch (const YAML::Exception& e) {
     throw std::runtime_error(file + ": " + e.what());
   }
+  const TrainOptions run = options_from_args(saved, file, given);
   const YAML::Node now = YAML::Load(args_yaml_text(given));
   std::string diffs;
   for (const TrainOptionInfo* info : args_yaml_options()) {
     if (info->has(kNotReadBack) || info->has(kMayChangeOnResume) || !is_explicit(given, info->cli) ||
-        !saved[info->yaml])
+        !saved[info->yaml] || !differs(*info, run, given))
       continue;
-    const std::string was = saved[info->yaml].Scalar(), is = now[info->yaml].Scalar();
-    if (!same_arg(was, is, info->has(kPath)))
-      diffs += "\n  --" + std::string(info->cli) + ": the run has " + info->yaml + " " + shown(was) + ", now " + shown(is);
+    diffs += "\n  --" + std::string(info->cli) + ": " + shown(saved[info->yaml].Scalar()) + " -> " +
+             shown(now[info->yaml].Scalar());
   }
   if (!diffs.empty())
-    throw std::runtime_error("train --resume: " + given.out + " continues with the options of " + file +
-                             ", but these differ:" + diffs +
-                             "\nOnly " + may_change_on_resume() + " may change on resume; to change the others start a new run (e.g. "
-                             "--weights <run>/weights/last.safetensors).");
-  TrainOptions r = options_from_args(saved, file, given);
+    throw std::runtime_error("train --resume " + given.out + ": these options differ from its args.yaml (" + file +
+                             ") and would change the training (--option: args.yaml value -> given value):" + diffs +
+                             "\nDrop them to continue the run as it was (only " + may_change_on_resume() +
+                             " may change on resume), or start a new run from its weights (--weights " +
+                             (fs::path(given.out) / "weights" / "last.safetensors").string() + ").");
+  TrainOptions r = run;
   for (const TrainOptionInfo& info : train_option_table())
     if (info.has(kMayChangeOnResume) && is_explicit(given, info.cli))
       std::visit([&](auto field) { r.*field = given.*field; }, info.field);

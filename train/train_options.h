@@ -23,6 +23,9 @@ struct TrainOptions {
   // differs from the run's args.yaml is an error; the others come from
   // args.yaml. Unset (API callers): every option counts as explicit.
   std::optional<std::set<std::string>> explicit_options;
+  // --resume's argument: a run directory or a file in its weights/ ("" with
+  // --resume alone: --out if given, else the newest run under --project).
+  std::string resume_from;
 };
 
 // How an option appears on the command line (see train_options.def).
@@ -38,8 +41,8 @@ enum OptionFlag : unsigned {
 // The value an option accepts. kFinite and kChoices are checked by train()
 // too (check_options); the others only by the CLI.
 struct OptionCheck {
-  enum Kind { kNone, kExistingFile, kRange, kPositive, kThreadCount, kFinite, kChoices } kind = kNone;
-  double min = 0, max = INFINITY;  // kRange, kFinite
+  enum Kind { kNone, kExistingFile, kRange, kPositive, kAtLeast, kThreadCount, kFinite, kChoices } kind = kNone;
+  double min = 0, max = INFINITY;  // kRange, kAtLeast, kFinite
   bool min_allowed = true;         // kFinite: min itself is allowed
   std::vector<std::string> choices;
 };
@@ -64,17 +67,29 @@ struct TrainOptionInfo {
 // Every option, in the table's (and the CLI's) order.
 const std::vector<TrainOptionInfo>& train_option_table();
 
-// Throws std::invalid_argument for the bad values the CLI also refuses
-// (non-finite or out-of-range numbers, strings outside their choices).
+// Throws std::invalid_argument for every bad value, with the rule in the
+// message: what the CLI refuses too (each row's check), and the rules that
+// join options (--imgsz a multiple of 32, and of 14 with an online oracle).
+// train() calls it before reading any data.
 void check_options(const TrainOptions& o);
+
+// The rule a row's integer check states ("must be >= 1"); "" when v keeps it.
+std::string integer_rule_error(const OptionCheck& c, int64_t v);
+
+// The run directory before numbering: --out when given, else --project/--name.
+std::string run_dir_base(const TrainOptions& o);
 
 // args.yaml: the run's resolved options (ultralytics keys: lr0, model yolov8n, save_dir, ...).
 std::string args_yaml_text(const TrainOptions& o);
 void write_args_yaml(const std::string& path, const TrainOptions& o);
-// The options to resume the run in given.out with: its args.yaml, with
-// given's out, resume and the options flagged kMayChangeOnResume that
-// were given. Throws std::runtime_error naming every explicit option that
-// differs (the option, the run's value and the new one), or when args.yaml is missing.
+// The run --resume continues (see TrainOptions::resume_from); throws
+// std::runtime_error when there is none.
+std::string run_to_resume(const TrainOptions& given);
+// The options to resume run_to_resume(given) with: its args.yaml, with out
+// set to the run, resume, and the options flagged kMayChangeOnResume that
+// were given. Throws std::runtime_error listing every explicit option that
+// differs ("--epochs: 3 -> 4", the run's value and the new one), or when
+// args.yaml is missing.
 TrainOptions resume_options(const TrainOptions& given);
 
 }  // namespace auxft::train

@@ -6,7 +6,10 @@
 #include <optional>
 
 #include "train/ddp_config.h"
+#include "train/plot_batches.h"
+#include "train/plot_labels.h"
 #include "train/run.h"
+#include "train/validator.h"
 
 namespace auxft::train {
 
@@ -22,13 +25,13 @@ namespace {
 // results.csv: ultralytics' detect columns (ecosystem.md §1.5) with the
 // model's losses and metrics in their places: epoch, time, train/<loss>_loss...,
 // metrics/...(B), val/<loss>_loss..., val/<metric>..., lr/pg0..2.
-std::vector<std::string> results_columns() {
+std::vector<std::string> results_columns(const TrainingModel& model) {
   std::vector<std::string> c{"epoch", "time"};
-  for (const std::string& n : TrainingModel::loss_names()) c.push_back("train/" + n + "_loss");
+  for (const std::string& n : model.loss_names()) c.push_back("train/" + n + "_loss");
   for (const char* m : {"metrics/precision(B)", "metrics/recall(B)", "metrics/mAP50(B)", "metrics/mAP50-95(B)"})
     c.push_back(m);
-  for (const std::string& n : TrainingModel::loss_names()) c.push_back("val/" + n + "_loss");
-  for (const ModelMetric& m : TrainingModel::metric_names()) c.push_back("val/" + m.name);
+  for (const std::string& n : model.loss_names()) c.push_back("val/" + n + "_loss");
+  for (const ModelMetric& m : model.metric_names()) c.push_back("val/" + m.name);
   for (const char* g : {"lr/pg0", "lr/pg1", "lr/pg2"}) c.push_back(g);
   return c;
 }
@@ -44,9 +47,9 @@ std::vector<double> results_row(const EpochSummary& s, double elapsed, const std
   return row;
 }
 
-std::vector<std::string> metric_keys() {
+std::vector<std::string> metric_keys(const TrainingModel& model) {
   std::vector<std::string> keys;
-  for (const ModelMetric& m : TrainingModel::metric_names()) keys.push_back(m.name);
+  for (const ModelMetric& m : model.metric_names()) keys.push_back(m.name);
   return keys;
 }
 
@@ -148,22 +151,6 @@ std::string joined_items(const NamedValues& items) {
   return text;
 }
 
-// Adds the detections of one validation batch (predictions [B, 4 + nc, A]) against its labels.
-void add_batch_detections(DetectionMetrics& metrics, const Tensor& predictions, const TrainBatch& b,
-                          const nn::NmsOptions& nms) {
-  auto dets = nn::non_max_suppression(predictions, nms);
-  const double S = static_cast<double>(b.images.size(2)), W = static_cast<double>(b.images.size(3));
-  for (size_t i = 0; i < dets.size(); ++i) {
-    std::vector<Prediction> preds;
-    for (const auto& d : dets[i]) preds.push_back({{d.x1, d.y1, d.x2, d.y2}, d.conf, d.cls});
-    std::vector<Label> labels;
-    for (const TargetBox& t : b.targets)
-      if (t.batch_index == static_cast<int64_t>(i))
-        labels.push_back({{(t.cx - t.w / 2) * W, (t.cy - t.h / 2) * S, (t.cx + t.w / 2) * W, (t.cy + t.h / 2) * S}, t.cls});
-    metrics.add_image(preds, labels);
-  }
-}
-
 }  // namespace
 
 void BufferSnapshot::take(const nn::NamedTensors& buffers) {
@@ -235,6 +222,7 @@ void Run::train_epoch(int64_t epoch, EpochSummary& s) {
     // Data-parallel: every rank takes all nb steps; one whose share ran out (the last partial batch) joins empty.
     const bool have = train_src_->next(b);
     if (!have && !distributed()) break;
+    if (have && epoch == 0 && it < 3 && world_.is_main()) save_train_batch(dir_.string(), it, b, yaml_.names);
     means.add(step(have ? &b : nullptr, epoch, it));
     if (hooks_.on_batch_end) hooks_.on_batch_end(epoch, it, params_);
     bar.set_postfix(progress_postfix(means.values()));
@@ -249,12 +237,13 @@ void Run::validate(EpochSummary& s) {
   model_.train(false);
   NoGradGuard no_grad;
   val_src_->start_epoch(0);
-  DetectionMetrics metrics;
-  RunningMeans losses(model_.loss_names()), model_metrics(metric_keys());
+  RunningMeans losses(model_.loss_names()), model_metrics(metric_keys(model_));
   nn::NmsOptions nms;
   nms.conf = 0.001f;
   nms.iou = static_cast<float>(opt_.val_iou);
   nms.multi_label = opt_.val_multi_label;  // the reference: one label per box
+  const bool final_epoch = s.epoch == opt_.epochs;  // ultralytics' plots of the final validation
+  Validator metrics({nms, yaml_.names, final_epoch});
   TrainBatch b;
   Progress bar("val", val_src_->batches_per_epoch());
   int64_t done = 0;
@@ -262,12 +251,13 @@ void Run::validate(EpochSummary& s) {
     ModelEvaluation ev = model_.evaluate(b);
     losses.add(ev.losses);
     model_metrics.add(ev.metrics);
-    add_batch_detections(metrics, ev.predictions, b, nms);
+    metrics.add_batch(ev.predictions, b);
     bar.update(++done);
     if (hooks_.on_val_batch_end) hooks_.on_val_batch_end(done);
   }
   bar.finish();
   ApResult r = metrics.compute();
+  if (final_epoch) metrics.save_plots(dir_, r);
   s.precision = r.mp;
   s.recall = r.mr;
   s.map50 = r.map50;
@@ -299,6 +289,7 @@ TrainResult Run::go() {
   check_global_batch(opt_.batch, world_.size());
   resolve_run_dir();
   if (world_.is_main()) {
+    made_dir_ = !fs::exists(dir_);
     fs::create_directories(dir_ / "weights");
     remove_stale_temp_files();
   }
@@ -313,18 +304,20 @@ TrainResult Run::go() {
   if (world_.is_main()) val_src_ = make_batch_source(opt_, yaml_.has_split("val") ? "val" : "train", false);
   optim_ = make_optimizer(opt_.optimizer, make_groups(model_, opt_));
   params_ = all_params(*optim_);
+  opt_.warmup_iters = warmup_for_run(opt_, opt_.epochs * train_src_->batches_per_epoch(), world_.is_main());
   sched_ = WarmupCosine{opt_.warmup_iters, opt_.epochs * train_src_->batches_per_epoch(), 1e-6};
   ema_ = make_ema(opt_.ema, model_.yolo->state_dict(), ema_scope(train_only_, model_));
   const bool main = world_.is_main();  // rank 0 alone validates and writes (results, plots, checkpoints)
   if (main && train_only_ != TrainOnly::all) std::fprintf(stderr, "%s\n", describe(train_only_, model_).c_str());
 
-  ResultsCsv csv(dir_ / "results.csv", results_columns());
+  ResultsCsv csv(dir_ / "results.csv", results_columns(model_));
   if (main && opt_.resume) {
     resume();
     csv.load_existing();
     csv.truncate_after_epoch(static_cast<double>(start_epoch_));
   } else if (main) {
     write_args_yaml((dir_ / "args.yaml").string(), opt_);
+    plot_split_labels((dir_ / "labels.jpg").string(), opt_.data, "train");
   }
   broadcast_state();  // data-parallel: rank 0's model, EMA, optimizer state and counters everywhere
   if (main) std::fprintf(stderr, "train: %s, %lld parameters; %lld train images, %lld batches/epoch; logging to %s\n",
@@ -344,6 +337,7 @@ TrainResult Run::go() {
     const bool validated = (epoch + 1) % std::max<int64_t>(opt_.val_period, 1) == 0 || epoch + 1 == opt_.epochs;
     if (!main) {  // the other ranks go on with the next epoch; its first all-reduce waits for rank 0
       result.epochs.push_back(s);
+      if (stop_early(validated, epoch + 1)) break;
       continue;
     }
     if (validated) {
@@ -351,7 +345,7 @@ TrainResult Run::go() {
     } else {  // not measured this epoch: NaN in results.csv, skipped by the plot
       s.precision = s.recall = s.map50 = s.map50_95 = std::nan("");
       s.val_loss = all_nan(model_.loss_names());
-      s.val_metrics = all_nan(metric_keys());
+      s.val_metrics = all_nan(metric_keys(model_));
       s.fitness = -1;
     }
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -363,14 +357,17 @@ TrainResult Run::go() {
       best_epoch_ = epoch + 1;
     }
     save_checkpoint(epoch + 1, improved);
+    save_period_copy(epoch + 1);
     result.epochs.push_back(s);
+    if (stop_early(validated, epoch + 1)) break;
   }
+  if (reducer_) reducer_->gather();  // collective: the job's all-reduce timing for the summary
   if (!main) return result;
   ensure_best_exists();
   if (reducer_) std::fprintf(stderr, "%s; backward %.1f ms per step\n", reducer_->summary().c_str(),
                              1e3 * backward_s_ / static_cast<double>(std::max<int64_t>(reducer_->stats().steps, 1)));
   std::fprintf(stderr, "train: %lld epochs done; results saved to %s (results.csv, results.png, weights/)\n",
-               static_cast<long long>(opt_.epochs - start_epoch_), dir_.string().c_str());
+               static_cast<long long>(result.epochs.size()), dir_.string().c_str());
   return result;
 }
 
@@ -378,7 +375,12 @@ TrainResult Run::go() {
 
 TrainResult train(const TrainOptions& opt, const TrainHooks& hooks) {
   detail::Run run(opt, hooks);
-  return run.go();
+  try {
+    return run.go();
+  } catch (...) {
+    run.remove_unused_run_dir();
+    throw;
+  }
 }
 
 }  // namespace auxft::train

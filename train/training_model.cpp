@@ -17,14 +17,15 @@ std::vector<Tensor> translate(nn::Translator& translator, const std::vector<Tens
 
 }  // namespace
 
-const std::vector<std::string>& TrainingModel::loss_names() {
-  static const std::vector<std::string> names{"box", "cls", "dfl", "distill"};
+std::vector<std::string> TrainingModel::loss_names() const {
+  std::vector<std::string> names{"box", "cls", "dfl"};
+  if (translator) names.push_back("distill");
   return names;
 }
 
-const std::vector<ModelMetric>& TrainingModel::metric_names() {
-  static const std::vector<ModelMetric> names{{"cos_sim", "cos(R1,O)"}};
-  return names;
+std::vector<ModelMetric> TrainingModel::metric_names() const {
+  if (!translator) return {};
+  return {{"cos_sim", "cos(R1,O)"}};
 }
 
 DetectionLossConfig TrainingModel::detection_loss_config() const {
@@ -51,17 +52,16 @@ ModelLoss TrainingModel::loss(const TrainBatch& b) {
   loss.total = det.total * (1.0 / B);  // the reference back-propagates yo / batch_per_gpu
   loss.detection = loss.total;
   loss.target_score_sum = det.target_score_sum;
-  double distill = 0;
+  loss.items = {{"box", det.box}, {"cls", det.cls}, {"dfl", det.dfl}};
   if (translator) {
     const Tensor O = oracle_targets(b, true);
     if (!O.defined())
       throw std::runtime_error("train: distillation needs oracle targets (an online teacher or --oracle-cache)");
     Tensor d = distillation_loss(translate(*translator, out.feats, O), O);
     if (colmap) d = add(d, nn::reconstruction_loss(colmap->reconstruct(O), O));
-    distill = d.item();
+    loss.items.emplace_back("distill", d.item());
     loss.total = add(loss.total, d);
   }
-  loss.items = {{"box", det.box}, {"cls", det.cls}, {"dfl", det.dfl}, {"distill", distill}};
   return loss;
 }
 

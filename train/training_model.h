@@ -36,8 +36,8 @@ struct ModelLoss {
 
 // One validation batch.
 struct ModelEvaluation {
-  NamedValues losses;   // as loss_names(); "distill" only when distilling with oracle targets
-  NamedValues metrics;  // as metric_names(); only when distilling with oracle targets
+  NamedValues losses;   // as loss_names()
+  NamedValues metrics;  // as metric_names()
   Tensor predictions;   // the decoded detections [B, 4 + nc, A], for NMS
 };
 
@@ -60,11 +60,12 @@ struct TrainingModel {
   std::function<void(const Tensor& images, const Tensor& targets, bool training)> on_targets;
 
   // The logged loss items, in this order: the detection losses "box", "cls",
-  // "dfl" (gains applied) and the distillation loss "distill" (0 without a
-  // Translator). results.csv names them "train/<name>_loss", "val/<name>_loss".
-  static const std::vector<std::string>& loss_names();
-  // "cos_sim": the mean cosine similarity between R_1 and the oracle.
-  static const std::vector<ModelMetric>& metric_names();
+  // "dfl" (gains applied) and, with a Translator, the distillation loss
+  // "distill". results.csv names them "train/<name>_loss", "val/<name>_loss".
+  std::vector<std::string> loss_names() const;
+  // With a Translator, "cos_sim": the mean cosine similarity between R_1 and
+  // the oracle; none without (a --no-distill run logs no distillation column).
+  std::vector<ModelMetric> metric_names() const;
 
   // Training-mode forward and loss:
   //   total = (7.5 box + 0.5 cls + 1.5 dfl)      (the reference's yo / batch)

@@ -1,5 +1,5 @@
-// The ultralytics run-directory rule (ecosystem.md §1.4): "runs/train/exp" is
-// itself when absent (or with exist_ok), else the first free "exp2", "exp3", ...
+// The ultralytics run-directory rule (ecosystem.md §1.4): "runs/detect/train" is
+// itself when absent (or with exist_ok), else the first free "train2", "train3", ...
 // One rule for `train`, `detect` and `personalize detect`.
 #pragma once
 

@@ -149,6 +149,10 @@ void gemm(bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A
     gemm_split(gemm_block<T>, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
+GemmF32Kernel gemm_f32_automatic_kernel(int64_t M, int64_t K) {
+  return use_avx512(GemmF32Kernel::automatic, M, K) ? GemmF32Kernel::avx512 : GemmF32Kernel::eigen;
+}
+
 const char* gemm_f32_kernel_name(bool, bool, int64_t M, int64_t, int64_t K) {
   return use_avx512(GemmF32Kernel::automatic, M, K) ? "AVX-512" : "Eigen";
 }

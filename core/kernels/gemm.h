@@ -48,6 +48,11 @@ void gemm_f32_using(GemmF32Kernel kernel, bool trans_a, bool trans_b, int64_t M,
                     float alpha, const float* A, int64_t lda, const float* B, int64_t ldb, float beta, float* C,
                     int64_t ldc);
 
+// The kernel (eigen or avx512) that automatic picks for an M x K times K x N
+// product; callers that split one product into blocks of their own pass it to
+// gemm_f32_using so every block rounds alike (conv2d's dW).
+GemmF32Kernel gemm_f32_automatic_kernel(int64_t M, int64_t K);
+
 // "AVX-512" or "Eigen": the kernel automatic picks for this product.
 const char* gemm_f32_kernel_name(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K);
 

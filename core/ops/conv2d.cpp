@@ -24,6 +24,7 @@
 // reduction has a fixed order: results are bitwise reproducible. 1x1
 // stride-1 pad-0 convs skip im2col there too.
 #include <algorithm>
+#include <type_traits>
 
 #include "core/autograd/tape.h"
 #include "core/kernels/gemm.h"
@@ -121,6 +122,29 @@ void conv2d_backward_bias(T* db, const T* dout, int64_t N, int64_t OC, int64_t P
   });
 }
 
+// Pixels per dW tile: tile_pixels of the tallest channel block of the split
+// that two threads get (below), whatever the thread count, so the tiles do
+// not move with it. One thread's blocks are then up to twice the L2 target
+// (384 KiB), within the 128 KiB..1 MiB measured level.
+template <typename T>
+int64_t dw_tile_pixels(int64_t C, int64_t KK, int64_t P) {
+  const int64_t blocks = std::min(C, std::clamp<int64_t>(C * KK / 128, 2, 8));
+  return tile_pixels<T>(ceil_div(C, blocks) * KK, P);
+}
+
+// The float kernel for every dW GEMM of a conv, picked from all OC rows (the
+// OC split below would otherwise hand a small block to Eigen and the rest to
+// ours, and the two round differently).
+GemmF32Kernel dw_gemm_kernel(int64_t OC, int64_t K) { return gemm_f32_automatic_kernel(OC, K); }
+
+// gemm<T>, with the float kernel forced (double has only Eigen).
+template <typename T>
+void gemm_with(GemmF32Kernel kernel, bool ta, bool tb, int64_t M, int64_t N, int64_t K, T alpha, const T* A,
+               int64_t lda, const T* B, int64_t ldb, T beta, T* C, int64_t ldc) {
+  if constexpr (std::is_same_v<T, float>) gemm_f32_using(kernel, ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+  else gemm<T>(ta, tb, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+}
+
 // dW (OC, C*KH*KW) += sum_n dout_n col_n^T. Items are (channel block,
 // OC block): each owns a rectangle of dW and walks every (image, tile) in
 // order, so the sum over n and pixels has a fixed order. The OC split only
@@ -139,13 +163,18 @@ void conv2d_backward_weight(T* dw, const T* dout, const T* x, int64_t N, int64_t
   const int64_t cblocks = std::min(g.C, std::clamp<int64_t>(CKK / 128, threads, 4 * threads));
   const int64_t oblocks = std::min(ceil_div(threads, cblocks), std::max<int64_t>(1, OC / 8));
   const int64_t items = cblocks * oblocks;
+  // Pixel tiles and the GEMM kernel are fixed by the shapes alone, never by
+  // the blocks above (which follow the thread count): every dW element then
+  // sums the same tiles, each over the same K blocks, in the same order, so
+  // dW is bitwise the same at any thread count.
+  const int64_t L = pointwise ? P : dw_tile_pixels<T>(g.C, KK, P);
+  const GemmF32Kernel kernel = dw_gemm_kernel(OC, L);
   parallel_items(items, ceil_div(2 * N * P * CKK * OC, items), [&](int64_t item) {
     const int64_t cb = item / oblocks, ob = item % oblocks;
     const int64_t c0 = g.C * cb / cblocks, c1 = g.C * (cb + 1) / cblocks;
     const int64_t o0 = OC * ob / oblocks, o1 = OC * (ob + 1) / oblocks;
     const int64_t rows = (c1 - c0) * KK;
     // 1x1: x_n's channel rows are the col block (K = all pixels at once).
-    const int64_t L = pointwise ? P : tile_pixels<T>(rows, P);
     for (int64_t n = 0; n < N; ++n) {
       const T* xn = x + n * g.C * HW;
       const T* dn = dout + n * OC * P + o0 * P;
@@ -163,8 +192,8 @@ void conv2d_backward_weight(T* dw, const T* dout, const T* x, int64_t N, int64_t
           ldcol = len;
         }
         // dW[o0:o1, c0*KK : c1*KK] += dout_n[o0:o1, p0:p1] * col^T
-        gemm<T>(false, true, o1 - o0, rows, len, T(1), dn + p0, P, col, ldcol, T(1),
-                dw + o0 * CKK + c0 * KK, CKK);
+        gemm_with<T>(kernel, false, true, o1 - o0, rows, len, T(1), dn + p0, P, col, ldcol, T(1),
+                     dw + o0 * CKK + c0 * KK, CKK);
       }
     }
   });

@@ -4,7 +4,11 @@ file(GLOB APPS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test
 if(APPS_TEST_SOURCES AND TARGET auxft)
   add_executable(cli_tests ${APPS_TEST_SOURCES})
   target_link_libraries(cli_tests PRIVATE auxft_data auxft_nn auxft_gradcheck GTest::gtest_main)  # gradcheck: tests/support/reference.cpp
+  find_package(OpenCV REQUIRED COMPONENTS core videoio)  # personalize_cli_test writes a short video
+  target_link_libraries(cli_tests PRIVATE ${OpenCV_LIBS})
   target_compile_definitions(cli_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
+  target_sources(cli_tests PRIVATE ${PROJECT_SOURCE_DIR}/apps/kv_args.cpp)  # issue 14: its unit test
+  target_include_directories(cli_tests PRIVATE ${PROJECT_SOURCE_DIR})
   add_dependencies(cli_tests auxft)
   gtest_discover_tests(cli_tests PROPERTIES LABELS apps ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 endif()

@@ -135,11 +135,12 @@ const fs::path& uninterrupted(int ranks) {
   return done[ranks];
 }
 
-// A run killed after its first epoch: SIGKILL at the 7th atomic rename (args.yaml,
-// results.csv, results.png, last_state, last, best of epoch 1; then epoch 2's results.csv).
+// A run killed after its first epoch: SIGKILL at the 10th atomic rename (args.yaml,
+// labels.jpg, train_batch0.jpg, train_batch1.jpg, results.csv, results.png,
+// last_state, last, best of epoch 1; then epoch 2's results.csv).
 fs::path killed_after_epoch_1(int ranks, const std::string& name) {
   const fs::path out = test_dir() / name;
-  const Launch r = launch(ranks, train_args(out), "AUXFT_FAULT_KILL_AT_RENAME=7");
+  const Launch r = launch(ranks, train_args(out), "AUXFT_FAULT_KILL_AT_RENAME=10");
   EXPECT_NE(r.code, 0) << r.output;
   EXPECT_TRUE(fs::exists(out / "weights" / "last_state.safetensors")) << r.output;
   return out;
@@ -156,6 +157,31 @@ TEST(DataParallelTrain, TwoRanksTrainAsOneProcess) {
   std::ifstream csv(two / "results.csv");
   const std::string text((std::istreambuf_iterator<char>(csv)), {});
   EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 4) << text;
+}
+
+// The distillation path: the Translator learns from the built-in teacher,
+// computed online by each rank on its own images; the distillation loss is
+// normalised by the image count over all ranks. One epoch of 2 steps at the
+// built-in oracle's smallest usable size (224: whole 14-pixel patches).
+// Measured max |difference| 1.9e-9 (detector and Translator); halving rank 1's
+// distillation gradient gives 3.9e-4 (checked by breaking the code).
+TEST(DataParallelTrain, TwoRanksDistillAsOneProcess) {
+  SKIP_WITHOUT_MPI();
+  const std::string args = "train --data " + data_yaml() + " --imgsz 224 --batch 4 --epochs 1 --workers 1 --bn-eval "
+                           "--optimizer sgd --lr 0.02 --warmup-iters 0 --oracle builtin --exist-ok --out ";
+  const fs::path one = test_dir() / "distill_np1", two = test_dir() / "distill_np2";
+  const Launch r1 = launch(0, args + one.string());
+  ASSERT_EQ(r1.code, 0) << r1.output;
+  const Launch r2 = launch(2, args + two.string());
+  ASSERT_EQ(r2.code, 0) << r2.output;
+  EXPECT_NE(r2.output.find("distill"), std::string::npos) << r2.output;  // the loss is logged
+  const auto state = state_of(two);
+  EXPECT_TRUE(std::any_of(state.begin(), state.end(), [](const auto& kv) { return kv.first.rfind("model/fmap", 0) == 0; }))
+      << "no Translator weights in the checkpoint";
+  const double diff = max_model_difference(one, two);
+  std::fprintf(stderr, "distillation: max |w(np 2) - w(1 process)| = %.3g\n", diff);
+  EXPECT_GE(diff, 0);
+  EXPECT_LE(diff, kTolerance);
 }
 
 TEST(DataParallelTrain, TwoRanksResumeAOneProcessCheckpoint) {

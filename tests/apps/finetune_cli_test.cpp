@@ -57,7 +57,7 @@ TEST(FinetuneHeadCli, HelpShowsTheReferenceFinetuneDefaults) {
   ASSERT_EQ(r.code, 0) << r.output;
   EXPECT_TRUE(has(r.output, "--epochs INT:POSITIVE=10")) << r.output;
   EXPECT_TRUE(has(r.output, "--batch INT:POSITIVE=16")) << r.output;
-  EXPECT_TRUE(has(r.output, "--warmup-iters INT=0")) << r.output;
+  EXPECT_TRUE(has(r.output, "--warmup-iters INT:NON-NEGATIVE=0")) << r.output;
   EXPECT_TRUE(has(r.output, "--lr FLOAT:FINITE=0.001")) << r.output;
   for (const char* absent : {"--no-distill", "--train-only", "--oracle-cache", "--translator", "--colmap"})
     EXPECT_FALSE(has(r.output, std::string("\n  ") + absent + " ")) << absent << " is offered\n" << r.output;

@@ -9,7 +9,7 @@
 // - conv2d forward, dx and dW against a naive float64 convolution on odd
 //   shapes (odd C/OC/H/W, kernels 1/3/5, stride 1/2, padding 0/1/2, batch 3),
 //   narrow and wide bands;
-// - the forward and dx, 1 against 2 threads, bitwise.
+// - the forward, dx and dW, 1 against 2 threads, bitwise.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -189,8 +189,7 @@ TEST(Conv2dDirect, forward_and_dx_one_and_two_threads_bitwise) {
     const Ours two = our_conv(c, x, w, dy, DType::f32);
     EXPECT_EQ(one.y, two.y) << "stride " << c.S;
     EXPECT_EQ(one.dx, two.dx) << "stride " << c.S;
-    // dW (im2col + GEMM) is left out: its pixel tiles follow its channel
-    // blocks, which follow the thread count (conv2d_backward_weight).
+    EXPECT_EQ(one.dw, two.dw) << "stride " << c.S;  // more cases: conv2d_dw_threads_forward_test.cpp
   }
   set_num_threads(before);
 }

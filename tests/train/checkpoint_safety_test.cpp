@@ -213,21 +213,21 @@ TEST(TrainerResume, changed_options_are_refused_naming_the_option) {
   };
   TrainOptions c = o;
   c.imgsz = 96;
-  refused(c, "--imgsz: the run has imgsz 224, now 96");
+  refused(c, "--imgsz: 224 -> 96");
   c = o;
   c.batch = 4;
-  refused(c, "--batch: the run has batch 1, now 4");
+  refused(c, "--batch: 1 -> 4");
   c = o;
   c.optimizer = "sgd";
   c.ema = "none";
-  refused(c, "--optimizer: the run has optimizer adam, now sgd");
-  refused(c, "--ema: the run has ema blend, now none");
+  refused(c, "--optimizer: adam -> sgd");
+  refused(c, "--ema: blend -> none");
   c = o;
   c.data = (fs::path(o.out) / "another" / "data.yaml").string();
-  refused(c, "--data: the run has data " + o.data + ", now " + c.data);
+  refused(c, "--data: " + o.data + " -> " + c.data);
   c = o;
   c.epochs = 5;  // fixed at the start, as ultralytics
-  refused(c, "--epochs: the run has epochs 2, now 5");
+  refused(c, "--epochs: 2 -> 5");
   // Only explicit options count (the CLI's): a default imgsz is the run's own;
   // --workers may change. This resumes and finishes the run.
   c = o;
@@ -245,7 +245,7 @@ TEST(TrainerResume, resume_options_come_from_args_yaml) {
   fs::create_directories(dir);
   auxft::testing::remove_at_exit(dir);
   TrainOptions run = quick_run("unused", "unused_cache", dir);
-  run.lr = 1.0 / 3.0;  // needs every digit in args.yaml to resume bit for bit
+  run.lr = 1.0 / 3.0;  // needs every digit in args.yaml (the shortest round-trip form) to resume bit for bit
   run.model_scale = "s";
   write_args_yaml((dir / "args.yaml").string(), run);
   TrainOptions given;  // the CLI's defaults, nothing given but --out and --resume
@@ -268,7 +268,7 @@ TEST(TrainerResume, resume_options_come_from_args_yaml) {
     FAIL() << "a changed --lr was accepted";
   } catch (const std::runtime_error& e) {
     const std::string msg = e.what();
-    EXPECT_NE(msg.find("--lr: the run has lr0 0.33333333333333331, now 0.25"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("--lr: 0.3333333333333333 -> 0.25"), std::string::npos) << msg;
     EXPECT_EQ(msg.find("--imgsz"), std::string::npos) << msg;
     EXPECT_NE(msg.find((dir / "args.yaml").string()), std::string::npos) << msg;
   }

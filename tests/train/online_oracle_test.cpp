@@ -264,7 +264,7 @@ TEST(OnlineOracle, ResumeKeepsTheTeacher) {
     resume_options(given);
     FAIL() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("--oracle-cache: the run has oracle_cache ''"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--oracle-cache: '' -> "), std::string::npos) << e.what();
   }
   given.oracle_cache.clear();
   given.mosaic = 0.5;
@@ -273,7 +273,7 @@ TEST(OnlineOracle, ResumeKeepsTheTeacher) {
     resume_options(given);
     FAIL() << "no error";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("--mosaic: the run has mosaic 1, now 0.5"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("--mosaic: 1 -> 0.5"), std::string::npos) << e.what();
   }
   given.explicit_options = std::set<std::string>{"out", "resume"};
   const TrainOptions back = resume_options(given);

@@ -17,8 +17,9 @@ TEST(TrainOptionsTable, DefaultArgsYamlIsUltralyticsOrdered) {
             "translator: 3x3\nresample: reference\ndistill: true\ncolmap: false\nimgsz: 672\nepochs: 50\n"
             "batch: 16\nworkers: 2\noptimizer: adam\nlr0: 0.001\nweight_decay: 0.0001\n"
             "decay_norm_and_bias: false\nwarmup_iters: 1000\nema: blend\ngrad_clip: 0\n"
-            "val_iou: 0.59999999999999998\nseed: 42\naugment: true\nval_period: 1\nmax_batches: 0\n"
-            "save_dir: runs/train/exp\noracle: builtin\noracle_weights: \"\"\noracle_online: false\nmosaic: 1\n"
+            "val_iou: 0.6\nseed: 42\naugment: true\nval_period: 1\nmax_batches: 0\n"
+            "save_dir: \"\"\npatience: 100\nsave_period: -1\nproject: runs/detect\nname: train\n"  // issue 14
+            "oracle: builtin\noracle_weights: \"\"\noracle_online: false\nmosaic: 1\n"
             "val_multi_label: false\ndrop_last: true\ntrain_only: all\n"
             "ddp_bucket_mb: 4\nbn_eval: false\n");  // issue 13
 }
@@ -33,8 +34,9 @@ TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
       EXPECT_TRUE(order.insert(info.yaml_order).second) << info.yaml;
     }
   }
-  EXPECT_EQ(cli.size(), 36u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
-  EXPECT_EQ(yaml.size(), 34u);  //   no-drop-last, train-only; + issue 13: ddp-bucket-mb, bn-eval
+  EXPECT_EQ(cli.size(), 40u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
+  EXPECT_EQ(yaml.size(), 38u);  //   no-drop-last, train-only; + issue 13: ddp-bucket-mb, bn-eval; + issue 14:
+                                //   patience, save-period, project, name
 }
 
 std::string invalid_argument_of(const TrainOptions& o) {

@@ -113,6 +113,39 @@ TEST(TrainerShape, ResultsCsvAndProgressColumnsComeFromTheModelsLossNames) {
       << err;
 }
 
+// Issue 14 item 7: without a Translator there is no distillation to log, so
+// no distill or cos_sim column, progress item or validation-table column.
+TEST(TrainerShape, NoDistillRunLogsNoDistillationColumns) {
+  TrainOptions o = tiny_run("shape_no_distill");
+  o.distill = false;
+  ::testing::internal::CaptureStderr();
+  const TrainResult r = train(o);
+  const std::string err = ::testing::internal::GetCapturedStderr();
+  std::ifstream f(fs::path(r.run_dir) / "results.csv");
+  std::string header, row;
+  std::getline(f, header);
+  std::getline(f, row);
+  EXPECT_EQ(csv_cells(header),
+            (std::vector<std::string>{"epoch", "time", "train/box_loss", "train/cls_loss", "train/dfl_loss",
+                                      "metrics/precision(B)", "metrics/recall(B)", "metrics/mAP50(B)",
+                                      "metrics/mAP50-95(B)", "val/box_loss", "val/cls_loss", "val/dfl_loss", "lr/pg0",
+                                      "lr/pg1", "lr/pg2"}));
+  EXPECT_EQ(csv_cells(row).size(), 15u) << row;
+  ASSERT_EQ(r.epochs.size(), 1u);
+  EXPECT_THROW(EpochSummary::value(r.epochs[0].train_loss, "distill"), std::out_of_range);
+  EXPECT_THROW(EpochSummary::value(r.epochs[0].val_loss, "distill"), std::out_of_range);
+  EXPECT_TRUE(r.epochs[0].val_metrics.empty());
+  EXPECT_TRUE(std::regex_search(err, std::regex("2/2 .* box [-0-9.e+]+ cls [-0-9.e+]+ dfl [-0-9.e+]+ total [-0-9.e+]+\n")))
+      << err;
+  // No distillation loss in the progress postfix ("distill 1.23"); the
+  // teacher line and the run dir name may say "distill".
+  EXPECT_FALSE(std::regex_search(err, std::regex("distill [-0-9]"))) << err;
+  EXPECT_EQ(err.find("cos(R1,O)"), std::string::npos) << err;
+  EXPECT_NE(err.find("                 Class     Images      Box(P          R      mAP50  mAP50-95)\n"),
+            std::string::npos)
+      << err;
+}
+
 std::vector<std::vector<double>> values_of(const std::vector<Tensor>& ts) {
   std::vector<std::vector<double>> v;
   for (const Tensor& t : ts) v.push_back(t.to_vector());
