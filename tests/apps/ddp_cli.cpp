@@ -237,4 +237,43 @@ TEST(DataParallelTrain, RanksSeeingDifferentDatasetsAreRefused) {
   EXPECT_NE(text.find("every rank must see the same dataset"), std::string::npos) << text;
 }
 
+// Every rank reads the oracle cache itself: when one rank's copy lacks a
+// shard (here a per-site cache through mpirun's -wdir; on a cluster, a node
+// whose filesystem view is stale), that rank's error names the file and ends
+// the whole job, instead of leaving the other rank waiting in a collective.
+TEST(DataParallelTrain, MissingCacheShardOnOneRankStopsTheJob) {
+  SKIP_WITHOUT_MPI();
+  const fs::path a = test_dir() / "cache_site_a", b = test_dir() / "cache_site_b";
+  fs::create_directories(a);
+  fs::create_directories(b);
+  const Launch c = launch(0, "cache-oracle --data " + data_yaml() + " --oracle builtin --imgsz 224 --out " +
+                                 (a / "cache").string());
+  ASSERT_EQ(c.code, 0) << c.output;
+  fs::copy(a / "cache", b / "cache", fs::copy_options::recursive);
+  std::string removed;
+  for (const auto& e : fs::directory_iterator(b / "cache"))
+    if (e.path().extension() != ".json" && e.path().filename().string()[0] != '.' && e.is_regular_file()) {
+      removed = e.path().filename().string();
+      fs::remove(e.path());
+      break;
+    }
+  ASSERT_FALSE(removed.empty()) << "no shard file in the cache";
+  const std::string args = " " + std::string(AUXFT_CLI_EXE) + " train --data " + data_yaml() +
+                           " --oracle-cache cache --imgsz 224 --batch 2 --epochs 1 --workers 1 --exist-ok --out " +
+                           (test_dir() / "shardless").string();
+  const fs::path log = test_dir() / "shardless.txt";
+  const std::string cmd = "OMP_NUM_THREADS=1 timeout 300 mpirun --allow-run-as-root --oversubscribe -np 1 -wdir " +
+                          a.string() + args + " : -np 1 -wdir " + b.string() + args + " > " + log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  std::ifstream in(log);
+  const std::string text((std::istreambuf_iterator<char>(in)), {});
+  ASSERT_TRUE(WIFEXITED(status)) << text;
+  EXPECT_NE(WEXITSTATUS(status), 0) << text;
+  EXPECT_NE(WEXITSTATUS(status), 124) << "the job hung until timeout killed it\n" << text;
+  EXPECT_NE(text.find("rank 1"), std::string::npos) << text;
+  EXPECT_NE(text.find(removed), std::string::npos) << text;
+  const size_t e = text.find("auxft: error");
+  if (e != std::string::npos) std::fprintf(stderr, "%s\n", text.substr(e, text.find('\n', e) - e).c_str());
+}
+
 }  // namespace
