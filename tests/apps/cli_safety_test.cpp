@@ -29,13 +29,7 @@ namespace fs = std::filesystem;
 using auxft::testing::CliRun;
 using auxft::testing::run_cli;
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("auxft_cli_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  auxft::testing::remove_at_exit(d);
-  return d;
-}
+fs::path fresh_dir(const std::string& name) { return auxft::testing::fresh_process_temp_dir("auxft_cli_" + name); }
 
 // A tiny random YOLOv8n (2 classes) in the ultralytics safetensors layout.
 fs::path write_tiny_weights(const fs::path& dir) {

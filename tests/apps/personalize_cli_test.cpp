@@ -27,13 +27,7 @@ namespace fs = std::filesystem;
 using auxft::testing::CliRun;
 using auxft::testing::run_cli;
 
-fs::path fresh_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("auxft_pcli_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(d);
-  fs::create_directories(d);
-  auxft::testing::remove_at_exit(d);
-  return d;
-}
+fs::path fresh_dir(const std::string& name) { return auxft::testing::fresh_process_temp_dir("auxft_pcli_" + name); }
 
 // yolov8n, classes "cat" (scores near 0.5 everywhere) and "dog" (never
 // scores), boxes about 2 strides wide: many cat detections at conf 0.25.

@@ -44,4 +44,15 @@ inline std::filesystem::path process_temp_dir(const std::string& name) {
   return dir;
 }
 
+// <temp>/<name>_<pid>, emptied now (a fresh folder for one test) and removed
+// when the process exits.
+inline std::filesystem::path fresh_process_temp_dir(const std::string& name) {
+  const std::filesystem::path dir =
+      std::filesystem::temp_directory_path() / (name + "_" + std::to_string(::getpid()));
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  remove_at_exit(dir);
+  return dir;
+}
+
 }  // namespace auxft::testing
