@@ -19,6 +19,7 @@ option(AUXFT_WERROR "Treat warnings as errors" OFF)
 option(AUXFT_SANITIZE "Build with ASan and UBSan" OFF)
 option(AUXFT_BUILD_TESTS "Build the tests" ON)
 option(AUXFT_MPI "Data-parallel training over MPI when an MPI is found (OpenMPI: libopenmpi-dev)" ON)
+option(AUXFT_FUZZ "Build the libFuzzer targets of fuzz/ (clang only: scripts/fuzz.sh)" OFF)
 
 add_compile_options(-Wall -Wextra)
 if(AUXFT_WERROR)
@@ -28,7 +29,17 @@ if(AUXFT_NATIVE)
   add_compile_options(-march=native)
 endif()
 if(AUXFT_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer)
+  # ASan + UBSan (scripts/test_sanitize.sh). float-cast-overflow is not part of gcc's
+  # "undefined" group; -fno-sanitize-recover makes every UBSan finding fail its test.
+  set(AUXFT_SANITIZE_FLAGS -fsanitize=address,undefined,float-cast-overflow
+      -fno-sanitize-recover=undefined,float-cast-overflow)
+  # -ffp-contract=off: the instrumentation changes which multiply-adds gcc fuses into FMAs,
+  # differently in two copies of one loop, which bitwise tests compare (docs/reliability.md).
+  add_compile_options(${AUXFT_SANITIZE_FLAGS} -fno-omit-frame-pointer -ffp-contract=off)
+  add_link_options(${AUXFT_SANITIZE_FLAGS})
+endif()
+if(AUXFT_FUZZ)  # every library gets libFuzzer's coverage hooks; fuzz/ links the fuzzer itself
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
@@ -48,7 +59,7 @@ add_subdirectory(util)
 add_subdirectory(dist)
 add_subdirectory(core)
 # One static library per folder, each depending only on the ones before it.
-foreach(lib data nn datasets oracle train export personalize)
+foreach(lib data nn datasets oracle train export personalize serve)
   if(EXISTS ${PROJECT_SOURCE_DIR}/${lib}/CMakeLists.txt)
     add_subdirectory(${lib})
   endif()
@@ -61,4 +72,10 @@ if(AUXFT_BUILD_TESTS)
   find_package(GTest REQUIRED)
   find_package(Ceres REQUIRED)
   add_subdirectory(tests)
+endif()
+
+# fuzz/: the libFuzzer targets (AUXFT_FUZZ) or, in a normal test build, their
+# replay over the committed corpus and regressions (ctest label fuzz).
+if(AUXFT_FUZZ OR AUXFT_BUILD_TESTS)
+  add_subdirectory(fuzz)
 endif()

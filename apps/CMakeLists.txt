@@ -2,7 +2,7 @@
 file(GLOB AUXFT_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_executable(auxft ${AUXFT_APP_SOURCES})
 target_link_libraries(auxft PRIVATE auxft_core)
-foreach(lib auxft_personalize auxft_export auxft_train auxft_oracle auxft_datasets auxft_data auxft_nn)
+foreach(lib auxft_serve auxft_personalize auxft_export auxft_train auxft_oracle auxft_datasets auxft_data auxft_nn)
   if(TARGET ${lib})
     target_link_libraries(auxft PRIVATE ${lib})
   endif()

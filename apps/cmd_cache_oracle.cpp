@@ -11,10 +11,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
 #include "dist/process_group.h"
@@ -31,6 +33,7 @@ struct CacheOracleArgs {
   int64_t shard_size = 64;
   int threads = 0;
   bool overwrite = false;
+  bool allow_outside_root = false;
 };
 
 std::vector<std::string> split_list(const std::string& s) {
@@ -51,6 +54,18 @@ void choose_threads(int threads) {
   if (!std::getenv("OMP_NUM_THREADS") && local > 1) set_num_threads(std::max(1, num_threads() / static_cast<int>(local)));
 }
 
+// Some images failed (all failing is an error of write_oracle_cache): the
+// cache is usable, so exit 0 as ultralytics does for corrupt images, but name
+// the count and the first few, each with its reason.
+void print_failed_warning(const oracle::CacheWriteReport& rep) {
+  std::fprintf(stderr, "WARNING: cache-oracle: %lld of %lld images failed and have no cached features:\n",
+               static_cast<long long>(rep.failed), static_cast<long long>(rep.images));
+  for (const std::string& e : rep.failed_examples) std::fprintf(stderr, "  %s\n", e.c_str());
+  if (rep.failed > static_cast<int64_t>(rep.failed_examples.size()))
+    std::fprintf(stderr, "  ... and %lld more (the cache's manifest lists every one)\n",
+                 static_cast<long long>(rep.failed - static_cast<int64_t>(rep.failed_examples.size())));
+}
+
 void run_cache_oracle(const CacheOracleArgs& a) {
   choose_threads(a.threads);
   const dist::ProcessGroup& g = dist::world();
@@ -66,7 +81,7 @@ void run_cache_oracle(const CacheOracleArgs& a) {
   oracle::check_cache_config(cfg);  // --imgsz, --shard-size, --resize, before scanning the dataset
 
   std::string root;
-  const std::vector<oracle::CacheImage> images = oracle::plan_cache_images(a.data, splits, &root);
+  const std::vector<oracle::CacheImage> images = oracle::plan_cache_images(a.data, splits, &root, {.allow_outside_root = a.allow_outside_root});
   oracle::CacheWriteOptions opt;
   opt.batch = a.batch;
   opt.overwrite = a.overwrite;
@@ -80,6 +95,7 @@ void run_cache_oracle(const CacheOracleArgs& a) {
                static_cast<long long>(a.imgsz / info.patch), static_cast<long long>(a.imgsz / info.patch));
   const oracle::CacheWriteReport rep = oracle::write_oracle_cache(a.out, cfg, images, *oracle, opt);
   if (g.is_main()) std::fprintf(stderr, "cache-oracle: %s in %.1f s\n", rep.summary().c_str(), rep.seconds);
+  if (g.is_main() && rep.failed > 0) print_failed_warning(rep);
 }
 
 // One rank's error ends every rank of the job (the others may wait in a collective).
@@ -101,16 +117,23 @@ void setup_cache_oracle(CLI::App& root) {
       ->capture_default_str();
   cmd->add_option("--weights", args->weights,
                   "DINOv2 safetensors (torch-hub or Hugging Face names; see scripts/convert_dinov2.py)");
-  cmd->add_option("--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14, at most 2048)")
-      ->capture_default_str();
+  cmd->add_option("--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14, 14..2048)")
+      ->capture_default_str()
+      ->check(IntRange(14, 2048));
   cmd->add_option("--out", args->out, "Cache folder (created, or resumed when it exists)")->required();
   cmd->add_option("--splits", args->splits, "Comma-separated splits of the yaml")->capture_default_str();
-  cmd->add_option("--batch", args->batch, "Images per oracle forward")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--shard-size", args->shard_size, "Images per shard file")->capture_default_str();
+  cmd->add_option("--batch", args->batch, "Images per oracle forward")
+      ->capture_default_str()
+      ->check(IntRange(1, kMaxBatch));
+  cmd->add_option("--shard-size", args->shard_size, "Images per shard file")
+      ->capture_default_str()
+      ->check(IntRange(1, kMaxShardImages));
   cmd->add_option("--resize", args->resize,
                   "linear: as the training loader with augmentation; eval: INTER_AREA when shrinking")
       ->capture_default_str();
   cmd->add_flag("--overwrite", args->overwrite, "Replace a cache made with another configuration");
+  cmd->add_flag("--allow-outside-root", args->allow_outside_root,
+                "Allow data.yaml splits and image-list entries outside the dataset root (path:); refused by default");
   cmd->add_option("--threads", args->threads, "CPU threads (default: all; under mpirun, the cores shared between the ranks of a host)")->check(ThreadCount);
   cmd->callback([args] { run_cache_oracle_job(*args); });
 }

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdio>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "core/autograd/grad_mode.h"
 #include "core/ops/ops.h"
@@ -74,10 +75,10 @@ void run_demo(const DemoOptions& opt) {
 void setup(CLI::App& root) {
   auto opt = std::make_shared<DemoOptions>();
   CLI::App* cmd = root.add_subcommand("demo", "Fit a tiny conv net with the engine (no data needed)");
-  cmd->add_option("--steps", opt->steps, "gradient steps")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--size", opt->size, "image side")->capture_default_str()->check(CLI::Range(8, 1024));
-  cmd->add_option("--batch", opt->batch, "images")->capture_default_str()->check(CLI::PositiveNumber);
-  cmd->add_option("--lr", opt->lr, "learning rate")->capture_default_str();
+  cmd->add_option("--steps", opt->steps, "gradient steps")->capture_default_str()->check(IntRange(1, 1000000));
+  cmd->add_option("--size", opt->size, "image side")->capture_default_str()->check(IntRange(8, 1024));
+  cmd->add_option("--batch", opt->batch, "images")->capture_default_str()->check(IntRange(1, 256));
+  cmd->add_option("--lr", opt->lr, "learning rate")->capture_default_str()->check(RealRange(0, 100));
   cmd->add_option("--seed", opt->seed, "random seed")->capture_default_str();
   cmd->callback([opt] { run_demo(*opt); });
 }

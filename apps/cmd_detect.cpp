@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
 #include "data/names.h"
@@ -113,15 +114,21 @@ void setup_detect(CLI::App& root) {
                   "An image, a video, a folder, a quoted glob ('imgs/*.jpg') or a .txt list of those (one per line)")
       ->required();
   cmd->add_option("--classes", args->classes, "Keep only these class ids (e.g. --classes 0 2)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(IntRange(0, kMaxClassId));
   cmd->add_flag("--save-crop", args->save_crop, "Save each box's crop to <out>/crops/<class>/<stem>.jpg");
   cmd->add_option("--line-width", args->line_width, "Box line width in pixels (default: from the image size)")
-      ->check(CLI::PositiveNumber);
+      ->check(IntRange(1, kMaxLineWidth));
   cmd->add_option("--imgsz", args->imgsz,
-                  "Network input size (square, multiple of 32; default: the model file's imgsz, else 640)");
-  cmd->add_option("--conf", args->conf, "Confidence threshold (scores strictly above)")->capture_default_str();
-  cmd->add_option("--iou", args->iou, "NMS IoU threshold")->capture_default_str();
-  cmd->add_option("--max-det", args->max_det, "Maximum detections per image")->capture_default_str();
+                  "Network input size (square, 32..4096, rounded up to a multiple of 32; default: the model file's imgsz, "
+                  "else 640)")
+      ->transform(StrideImageSize());
+  cmd->add_option("--conf", args->conf, "Confidence threshold (scores strictly above), 0..1")
+      ->capture_default_str()
+      ->check(RealRange(0, 1));
+  cmd->add_option("--iou", args->iou, "NMS IoU threshold, 0..1")->capture_default_str()->check(RealRange(0, 1));
+  cmd->add_option("--max-det", args->max_det, "Maximum detections per image")
+      ->capture_default_str()
+      ->check(IntRange(1, kMaxDetections));
   cmd->add_option("--names", args->names,
                   "Class names: a yaml list/map, or a data.yaml with names: (default: the weights' "
                   "auxft.names metadata, else class<i>)")

@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "export/detector.h"
 #include "core/kernels/parallel.h"
@@ -194,7 +195,8 @@ void write_output(const std::string& path, const std::string& text, const char* 
 void run_fewshot(const FewshotArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   std::vector<int> shot_list;  // checked before the (slow) model load
-  for (const auto& s : split_list(a.shots)) shot_list.push_back(util::parse_int(s, "--shots"));
+  for (const auto& s : split_list(a.shots))
+    shot_list.push_back(static_cast<int>(util::parse_int64_in(s, 1, kMaxShots, "--shots")));
   const auto feature_list = split_list(a.features);
   const auto learner_list = split_list(a.learner);
   check_protocol(a, feature_list, learner_list.size());
@@ -310,9 +312,13 @@ void setup_eval(CLI::App& root) {
   cmd->add_option("--root", a->root, "dataset folder (synth: the `auxft data synth --out` folder or its pod/)")
       ->required();
   cmd->add_option("--meta", a->meta, "meta yaml with coarse_names/fine_names/idmap (default: see personalize/eval_sets.h)");
-  cmd->add_option("--shots", a->shots, "support shots, comma list (1,5)")->capture_default_str();
-  cmd->add_option("--episodes", a->episodes, "episodes (seeds 0..N-1)")->capture_default_str();
-  cmd->add_option("--first-episode", a->first_episode, "first episode index")->capture_default_str();
+  cmd->add_option("--shots", a->shots, "support shots, comma list (1,5), each 1..1000")->capture_default_str();
+  cmd->add_option("--episodes", a->episodes, "episodes (seeds 0..N-1)")
+      ->capture_default_str()
+      ->check(IntRange(1, kMaxEpisodes));
+  cmd->add_option("--first-episode", a->first_episode, "first episode index")
+      ->capture_default_str()
+      ->check(IntRange(0, kMaxFirstEpisode));
   cmd->add_option("--features", a->features, "auxft (from --model) | last | concat | oracle-single | oracle-multi (from --base-model), comma list")
       ->capture_default_str();
   cmd->add_option("--learner", a->learner, "conditional | protonet-cos | protonet-l2 | simpleshot, comma list")
@@ -321,15 +327,20 @@ void setup_eval(CLI::App& root) {
   cmd->add_option("--pool", a->pool, "DDFP pooling: mean | max | median | std")->capture_default_str();
   cmd->add_flag("--mask-extra", a->mask_extra, "zero the scores of coarse classes outside the set's valid_coarse before NMS");
   cmd->add_flag("--square-boxes", a->square_boxes, "square the GT boxes (support and scored query), side r (w + h)/2");
-  cmd->add_option("--expand-rate", a->expand_rate, "r for --square-boxes")->capture_default_str();
+  cmd->add_option("--expand-rate", a->expand_rate, "r for --square-boxes, 0.01..100")
+      ->capture_default_str()
+      ->check(RealRange(0.01, 100));
   cmd->add_flag("--query-gt-boxes", a->query_gt_boxes,
                 "also report fine top-1 accuracy on the GT query boxes (gt-top1 column; independent of detection)");
   cmd->add_flag("--exclusive-end", a->exclusive_end, "the paper's [x0, x1) DDFP instead of the reference's inclusive end");
   cmd->add_option("--oracle", a->oracle, "oracle for oracle-single/-multi: builtin | dinov2-vits14-eval")
       ->capture_default_str();
   cmd->add_option("--oracle-weights", a->oracle_weights, "DINOv2 safetensors (scripts/convert_dinov2.py)");
-  cmd->add_option("--imgsz", a->imgsz, "network input (default: the checkpoint's imgsz)");
-  cmd->add_option("--val-mode", a->val_mode, "POD query folder 0..5 (3 = val_crop)")->capture_default_str();
+  cmd->add_option("--imgsz", a->imgsz, "network input, 32..4096, rounded up to a multiple of 32 (default: the checkpoint's imgsz)")
+      ->transform(StrideImageSize());
+  cmd->add_option("--val-mode", a->val_mode, "POD query folder 0..5 (3 = val_crop)")
+      ->capture_default_str()
+      ->check(IntRange(0, 5));
   cmd->add_option("--csv", a->csv, "also write the table as CSV (every column, means and stds)");
   cmd->add_option("--table-csv", a->table_csv,
                   "also write row,model,seed,shots,gt_acc,acc,map50_95,map50 (issue 11's machine-readable table; one --learner)");

@@ -22,6 +22,7 @@
 #include <memory>
 #include <string>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "core/autograd/grad_mode.h"
 #include "core/random.h"
@@ -31,6 +32,7 @@
 #include "export/export_onnx.h"
 #include "export/model_file.h"
 #include "nn/module.h"
+#include "util/atomic_file.h"
 
 namespace auxft::apps {
 namespace {
@@ -103,6 +105,7 @@ void run_export(const ExportArgs& a) {
     throw std::invalid_argument(a.weights + ": " + exporting::describe_model_file(a.weights) +
                                 ", but --weights expects a training checkpoint or an `auxft export` .safetensors file");
   const std::string format = pick_format(a);
+  util::remove_stale_temp_files_of(a.out);  // a killed export's half-written file (issue 15 item 4)
   if (format == "onnx") return run_onnx_export(a);
   if (a.imgsz != 0) std::printf("note: --imgsz only sizes an ONNX graph; the .safetensors export runs at any size\n");
   const exporting::ExportSummary s = exporting::export_safetensors(a.weights, a.out, a.force);
@@ -134,7 +137,8 @@ void setup_export(CLI::App& root) {
       ->check(CLI::ExistingFile);
   cmd->add_option("--out", a->out, "output file (.onnx: an ONNX graph, else the frozen .safetensors)")->required();
   cmd->add_option("--format", a->format, "safetensors | onnx (default: from --out's extension)");
-  cmd->add_option("--imgsz", a->imgsz, "ONNX input size (default: the checkpoint's imgsz)");
+  cmd->add_option("--imgsz", a->imgsz, "ONNX input size, 32..4096, rounded up to a multiple of 32 (default: the checkpoint's imgsz)")
+      ->transform(StrideImageSize());
   cmd->add_flag("--check", a->check,
                 "run the written file (frozen runtime, or OpenCV DNN for ONNX) against the source model on a random "
                 "image, print the largest difference and fail above the bound (docs/export.md)");

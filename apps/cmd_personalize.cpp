@@ -26,6 +26,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
 #include "data/image.h"
@@ -180,7 +181,8 @@ void run_personal_detect(const PersonalizeArgs& a) {
 void common(CLI::App* cmd, PersonalizeArgs& a) {
   cmd->add_option("--model", a.model, "AuXFT checkpoint (.safetensors)")->required()->check(CLI::ExistingFile);
   cmd->add_option("--store", a.store, "prototype store (JSON)")->required();
-  cmd->add_option("--imgsz", a.imgsz, "network input (default: the checkpoint's imgsz)");
+  cmd->add_option("--imgsz", a.imgsz, "network input, 32..4096, rounded up to a multiple of 32 (default: the checkpoint's imgsz)")
+      ->transform(StrideImageSize());
   cmd->add_option("--threads", a.threads, "CPU threads (default: all)")->check(ThreadCount);
 }
 
@@ -209,16 +211,16 @@ void setup_detect(CLI::App* pers, const std::shared_ptr<PersonalizeArgs>& a) {
   common(det, *a);
   det->add_option("--source", a->source, "image, video, folder, quoted glob ('imgs/*.jpg') or .txt list")->required();
   det->add_option("--out", a->out, "output folder (exp, exp2, ...)")->capture_default_str();
-  det->add_option("--conf", a->conf, "confidence threshold")->capture_default_str();
-  det->add_option("--iou", a->iou, "NMS IoU threshold")->capture_default_str();
+  det->add_option("--conf", a->conf, "confidence threshold, 0..1")->capture_default_str()->check(RealRange(0, 1));
+  det->add_option("--iou", a->iou, "NMS IoU threshold, 0..1")->capture_default_str()->check(RealRange(0, 1));
   det->add_option("--classes", a->classes, "keep only these coarse class ids (e.g. --classes 0 2)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(IntRange(0, kMaxClassId));
   det->add_flag("--coarse", a->use_coarse, "keep the coarse fallback: unsure detections keep their coarse name");
   det->add_flag("--save-txt", a->save_txt,
                 "write labels/<stem>.txt: class cx cy w h conf kind fine score name (docs/personalize.md)");
   det->add_flag("--save-crop", a->save_crop, "save each box to crops/<name>/<stem>.jpg");
   det->add_option("--line-width", a->line_width, "box line width in pixels (default: from the image size)")
-      ->check(CLI::PositiveNumber);
+      ->check(IntRange(1, kMaxLineWidth));
   det->add_flag("--exist-ok", a->exist_ok, "write into --out even if it exists");
   det->callback([a] { run_personal_detect(*a); });
 }

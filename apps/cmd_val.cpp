@@ -20,6 +20,7 @@
 #include <string>
 #include <vector>
 
+#include "apps/cli_limits.h"
 #include "apps/command.h"
 #include "core/kernels/parallel.h"
 #include "data/yolo_dataset.h"
@@ -40,7 +41,7 @@ struct ValArgs {
   std::string model, data, split = "val", out = "runs/val/val";
   int imgsz = 0, batch = 16, workers = 2, threads = 0;
   float conf = 0.001f, iou = static_cast<float>(train::TrainOptions{}.val_iou);
-  bool exist_ok = false, no_plots = false;
+  bool exist_ok = false, no_plots = false, allow_outside_root = false;
 };
 
 double ms_since(Clock::time_point t0) { return std::chrono::duration<double, std::milli>(Clock::now() - t0).count(); }
@@ -68,7 +69,7 @@ Tensor batch_row(const Tensor& images, int64_t i) {
 void run_val(const ValArgs& a) {
   if (a.threads > 0) set_num_threads(a.threads);
   const std::unique_ptr<exporting::Detector> model = exporting::load_detector(a.model);
-  const data::DataYaml yaml = data::DataYaml::load(a.data);
+  const data::DataYaml yaml = data::DataYaml::load(a.data, {.allow_outside_root = a.allow_outside_root});
   std::string split = a.split;
   if (!yaml.has_split(split)) {
     if (split != "val" || !yaml.has_split("train")) throw std::invalid_argument(a.data + ": no split '" + split + "'");
@@ -83,6 +84,7 @@ void run_val(const ValArgs& a) {
 
   train::TrainOptions src_opt;  // the trainer's validation source: no augmentation, no teacher
   src_opt.data = a.data;
+  src_opt.allow_outside_root = a.allow_outside_root;
   src_opt.imgsz = input_size(a, *model);
   src_opt.batch = a.batch;
   src_opt.workers = a.workers;
@@ -152,18 +154,22 @@ void setup_val(CLI::App& root) {
   cmd->add_option("--data", args->data, "data.yaml of the data set")->required()->check(CLI::ExistingFile);
   cmd->add_option("--split", args->split, "Split to validate (val falls back to train when absent, as the trainer)")
       ->capture_default_str();
-  cmd->add_option("--imgsz", args->imgsz, "Input size, a multiple of 32 (default: the model's training size)")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--batch", args->batch, "Images per batch of the loader")->capture_default_str()->check(CLI::PositiveNumber);
+  cmd->add_option("--imgsz", args->imgsz, "Input size, 32..4096, rounded up to a multiple of 32 (default: the model's training size)")
+      ->transform(StrideImageSize());
+  cmd->add_option("--batch", args->batch, "Images per batch of the loader")
+      ->capture_default_str()
+      ->check(IntRange(1, kMaxBatch));
   cmd->add_option("--conf", args->conf, "NMS confidence threshold (the trainer's validation: 0.001)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(RealRange(0, 1));
   cmd->add_option("--iou", args->iou, "NMS IoU threshold (default: the trainer's --val-iou default)")
       ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
+      ->check(RealRange(0, 1));
   cmd->add_option("--out", args->out, "Run folder (val, val2, ... when it exists)")->capture_default_str();
   cmd->add_flag("--exist-ok", args->exist_ok, "Write into --out even if it exists");
   cmd->add_flag("--no-plots", args->no_plots, "Skip the curves, confusion matrices and batch mosaics");
+  cmd->add_flag("--allow-outside-root", args->allow_outside_root,
+                "Allow data.yaml splits and image-list entries outside the dataset root (path:); refused by default");
   cmd->add_option("--workers", args->workers, "Data-loader threads")->capture_default_str()->check(ThreadCount);
   cmd->add_option("--threads", args->threads, "CPU threads (default: all)")->check(ThreadCount);
   cmd->callback([args] { run_val(*args); });

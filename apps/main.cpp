@@ -5,12 +5,14 @@
 #include <cstdlib>
 #include <cstdio>
 #include <exception>
+#include <new>
 #include <string>
 #include <vector>
 
 #include "apps/command.h"
 #include "apps/help_formatter.h"
 #include "apps/kv_args.h"
+#include "apps/last_resort.h"
 #include "dist/process_group.h"
 
 namespace auxft::apps {
@@ -49,16 +51,25 @@ int main(int argc, char** argv) {
   std::sort(reg.begin(), reg.end(), [](auto& a, auto& b) { return a.name < b.name; });
   for (auto& cmd : reg) cmd.setup(app);
   app.get_subcommand("detect")->alias("predict");  // ultralytics' name for it (`yolo predict`)
+  const std::vector<std::string> given(argv + 1, argv + argc);
+  const std::string command = auxft::apps::command_name(app, given);
+  auxft::apps::install_last_resort_handler(command);  // std::terminate prints the command, exits 70
   try {
     // ultralytics' key=value form (apps/kv_args.h); CLI11 parses a reversed vector.
-    std::vector<std::string> args = auxft::apps::rewrite_key_value_args(app, {argv + 1, argv + argc});
+    std::vector<std::string> args = auxft::apps::rewrite_key_value_args(app, given);
     std::reverse(args.begin(), args.end());
     app.name(argv[0]);  // as parse(argc, argv) names it in the usage line
     app.parse(args);
   } catch (const CLI::ParseError& e) {
     return app.exit(e);
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "%s\n", auxft::apps::out_of_memory_message(command).c_str());
+    return 1;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "auxft: error: %s\n", e.what());
+    std::fprintf(stderr, "auxft: error: %s\n", e.what());  // the messages name their input (issue 15)
+    return 1;
+  } catch (...) {
+    std::fprintf(stderr, "%s: internal error: unknown exception\n", command.c_str());
     return 1;
   }
   return 0;

@@ -21,3 +21,7 @@ target_link_libraries(bench_optimizer PRIVATE auxft_train)
 # bench_ddp (run under mpirun): a data-parallel training step, forward / backward / exposed all-reduce / Adam ms per rank layout.
 add_executable(bench_ddp bench_ddp.cpp)
 target_link_libraries(bench_ddp PRIVATE auxft_train)
+# bench_serve (issue 16): `auxft serve` detect / enroll ms per 640x480 image over loopback HTTP (docs/serve.md).
+# Runs the auxft binary as a child process (--auxft); it links no server code.
+add_executable(bench_serve bench_serve.cpp)
+target_link_libraries(bench_serve PRIVATE auxft_export auxft_nn)

@@ -6,6 +6,7 @@
 #include <regex>
 #include <stdexcept>
 
+#include "util/atomic_file.h"
 #include "util/parse.h"
 
 namespace auxft {
@@ -41,20 +42,14 @@ void save_npy(const std::string& path, const Tensor& t) {
   size_t total = 10 + header.size() + 1;
   header.append((64 - total % 64) % 64, ' ');
   header += '\n';
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary);
-    if (!f) npy_error(path, "cannot open for writing");
-    const char magic[] = "\x93NUMPY\x01\x00";
-    f.write(magic, 8);
-    uint16_t len = static_cast<uint16_t>(header.size());
-    f.write(reinterpret_cast<const char*>(&len), 2);
-    f.write(header.data(), static_cast<std::streamsize>(header.size()));
-    f.write(static_cast<const char*>(c.raw_data()),
-            static_cast<std::streamsize>(c.numel() * dtype_size(c.dtype())));
-    if (!f) npy_error(path, "write failed");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) npy_error(path, "rename from .tmp failed");
+  const char magic[] = "\x93NUMPY\x01\x00";
+  const auto len = static_cast<uint16_t>(header.size());
+  const char len_bytes[2] = {static_cast<char>(len & 0xff), static_cast<char>(len >> 8)};  // little-endian
+  const std::string_view parts[] = {
+      {magic, 8}, {len_bytes, 2}, header,
+      {static_cast<const char*>(c.raw_data()), static_cast<size_t>(c.numel()) * dtype_size(c.dtype())}};
+  // The one write path (temp file + rename); a full disk reads "<errno text> writing <path>".
+  util::write_file_atomic_parts(path, parts);
 }
 
 Tensor load_npy(const std::string& path) {

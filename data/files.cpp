@@ -1,8 +1,12 @@
 #include "data/files.h"
 
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cctype>
 #include <fstream>
+#include <set>
+#include <utility>
 #include <sstream>
 #include <system_error>
 
@@ -65,7 +69,7 @@ Placed place_file(const fs::path& src, const fs::path& dst, PlaceMode mode) {
     data_error(dst.string(), 0, "cannot place " + src.string() + ": " + ec.message());
   }
   try {
-    util::commit_file(tmp, dst);
+    util::commit_file(tmp, dst, util::Sync::rename_only);  // a copy of a source: regenerable
   } catch (const std::exception& e) {
     data_error(dst.string(), 0, e.what());
   }
@@ -87,11 +91,25 @@ std::vector<fs::path> list_images(const fs::path& dir) {
   std::vector<fs::path> out;
   std::error_code ec;
   if (!fs::is_directory(dir, ec)) data_error(dir.string(), 0, "not a directory");
+  // Symlinked folders are followed (datasets are often assembled from links),
+  // each real folder once: a link back up the tree (a -> .) would otherwise
+  // recurse until the path is too long.
+  std::set<std::pair<dev_t, ino_t>> visited;
+  auto first_visit = [&](const fs::path& d) {
+    struct stat st {};
+    if (::stat(d.c_str(), &st) != 0) return false;
+    return visited.emplace(st.st_dev, st.st_ino).second;
+  };
+  first_visit(dir);
   for (auto it = fs::recursive_directory_iterator(dir, fs::directory_options::follow_directory_symlink);
        it != fs::recursive_directory_iterator(); ++it) {
     const auto name = it->path().filename().string();
     if (!name.empty() && name[0] == '.') {  // temp files of an interrupted writer, .DS_Store, ...
       if (it->is_directory()) it.disable_recursion_pending();
+      continue;
+    }
+    if (it->is_directory(ec) && !first_visit(it->path())) {
+      it.disable_recursion_pending();
       continue;
     }
     if (it->is_regular_file() && is_image_file(it->path())) out.push_back(it->path());

@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
+#include "data/image_header.h"
 #include "util/atomic_file.h"
 
 namespace auxft::data {
@@ -19,6 +20,7 @@ cv::Mat read_image(const std::string& path) {
     throw std::runtime_error("cannot read image '" + path + "': no such file");
   if (std::filesystem::file_size(path, ec) == 0)
     throw std::runtime_error("cannot read image '" + path + "': empty file");
+  check_image_pixels(path);  // the header's size, before the decoder allocates (data/image_header.h)
   cv::Mat img;
   try {
     img = cv::imread(path, cv::IMREAD_COLOR);
@@ -67,7 +69,8 @@ std::filesystem::path write_image_atomic(const std::filesystem::path& dst, const
     out.replace_extension(".jpg");
     if (!cv::imencode(".jpg", img, bytes)) throw std::runtime_error("cannot encode " + out.string());
   }
-  util::write_file_atomic(out, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+  const std::string_view view(reinterpret_cast<const char*>(bytes.data()), bytes.size());
+  util::write_file_atomic_parts(out, std::span<const std::string_view>(&view, 1), util::Sync::rename_only);  // regenerable
   return out;
 }
 

@@ -7,6 +7,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
+#include "data/image_header.h"
+
 namespace auxft::data {
 
 namespace {
@@ -48,6 +50,8 @@ std::string check_image_file(const std::string& path, bool full_decode) {
       return "truncated PNG (no IEND chunk)";
   }
   if (!cv::haveImageReader(path)) return "not an image format OpenCV can decode";
+  const std::string pixels = image_pixels_error(read_image_header(path), static_cast<uint64_t>(size), max_image_pixels());
+  if (!pixels.empty()) return pixels;  // before any decode allocates them (data/image_header.h)
   if (full_decode) {
     cv::Mat m = cv::imread(path, cv::IMREAD_COLOR);
     if (m.empty()) return "cannot decode image";

@@ -10,6 +10,7 @@
 #include <system_error>
 
 #include "data/files.h"
+#include "util/printable.h"
 
 namespace auxft::data {
 
@@ -41,7 +42,7 @@ double parse_number(const std::string& t, const char* what) {
   double v = 0;
   const auto res = std::from_chars(t.data(), t.data() + t.size(), v);
   if (res.ec != std::errc() || res.ptr != t.data() + t.size() || !std::isfinite(v))
-    throw DataError(std::string("bad ") + what + " '" + t + "' (not a number)");
+    throw DataError(std::string("bad ") + what + " '" + util::printable(t) + "' (not a number)");
   return v;
 }
 
@@ -56,6 +57,24 @@ double check_unit(double v, const char* what) {
   return std::clamp(v, 0.0, 1.0);
 }
 
+// std::getline that stops one byte past `max_bytes`: the caller sees a line
+// longer than the limit and refuses it, without reading a newline-free
+// multi-GB file into one string.
+bool read_bounded_line(std::istream& in, std::string& line, int64_t max_bytes) {
+  line.clear();
+  std::streambuf* sb = in.rdbuf();
+  bool any = false;
+  for (;;) {
+    const int c = sb->sbumpc();
+    if (c == std::char_traits<char>::eof()) break;
+    any = true;
+    if (c == '\n') break;
+    line.push_back(static_cast<char>(c));
+    if (static_cast<int64_t>(line.size()) > max_bytes) break;
+  }
+  return any;
+}
+
 }  // namespace
 
 bool parse_label_line(const std::string& line, int num_classes, Box& out) {
@@ -64,7 +83,9 @@ bool parse_label_line(const std::string& line, int num_classes, Box& out) {
   if (tok.size() < 5)
     throw DataError("expected 'class cx cy w h', got " + std::to_string(tok.size()) + " value(s)");
   const double c = parse_number(tok[0], "class id");
-  if (c < 0 || c != std::floor(c)) throw DataError("bad class id '" + tok[0] + "' (must be an integer >= 0)");
+  if (c < 0 || c != std::floor(c)) throw DataError("bad class id '" + util::printable(tok[0]) + "' (must be an integer >= 0)");
+  if (c > kMaxClassId)
+    throw DataError("class id " + tok[0] + " > " + std::to_string(kMaxClassId) + " (limit on class ids)");
   if (num_classes > 0 && c >= num_classes)
     throw DataError("class id " + tok[0] + " >= number of classes " + std::to_string(num_classes));
   out.cls = static_cast<int>(c);
@@ -107,22 +128,30 @@ std::vector<Box> read_label_file(const std::string& path, const LabelOptions& op
   }
   ++stats.files;
   std::string line;
-  int64_t line_no = 0;
-  while (std::getline(in, line)) {
+  int64_t line_no = 0, rows = 0;
+  while (read_bounded_line(in, line, opt.max_line_bytes)) {
     ++line_no;
+    if (static_cast<int64_t>(line.size()) > opt.max_line_bytes)
+      data_error(path, line_no, "line longer than " + std::to_string(opt.max_line_bytes) + " bytes (limit max_line_bytes)");
     if (!line.empty() && line.back() == '\r') line.pop_back();
     Box b;
+    bool parsed = false;
     try {
-      if (!parse_label_line(line, opt.num_classes, b)) continue;
+      parsed = parse_label_line(line, opt.num_classes, b);
+      if (!parsed) continue;  // blank
     } catch (const DataError& e) {
       if (!opt.lenient) data_error(path, line_no, e.what());
       ++stats.bad_lines;
       if (stats.warnings_printed < opt.max_warnings) {
-        std::fprintf(stderr, "warning: %s: %s (line skipped)\n", where(path, line_no).c_str(), e.what());
+        std::fprintf(stderr, "warning: %s: %s (line skipped)\n", util::printable(where(path, line_no)).c_str(),
+                     e.what());
         ++stats.warnings_printed;
       }
-      continue;
     }
+    // Malformed rows count too: a lenient read must not crawl through millions of them.
+    if (++rows > opt.max_rows)
+      data_error(path, line_no, "more than " + std::to_string(opt.max_rows) + " rows (limit max_rows)");
+    if (!parsed) continue;
     if (std::find(boxes.begin(), boxes.end(), b) != boxes.end()) {
       ++stats.duplicates;
       continue;

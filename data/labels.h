@@ -24,7 +24,14 @@ struct LabelOptions {
   bool lenient = false;
   int num_classes = -1;  // > 0: a class id >= num_classes is malformed
   int max_warnings = 20;
+  // Bounds on hostile or corrupt files, refused as "file:line: ... (limit N)"
+  // in strict and lenient mode alike: they mean the file is not a label file.
+  int64_t max_line_bytes = 1 << 20;  // one row (a polygon of ~40000 points)
+  int64_t max_rows = 10000;          // non-blank rows in one file
 };
+// Class ids above this are malformed whatever num_classes is (a model has at
+// most this many classes; the id must fit the int it is stored in).
+inline constexpr int kMaxClassId = 1 << 20;
 
 struct LabelStats {
   int64_t files = 0;       // label files read

@@ -3,7 +3,9 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <filesystem>
 #include <map>
+#include <system_error>
 
 #include "data/files.h"
 
@@ -14,11 +16,22 @@ namespace {
 int64_t line_of(const YAML::Node& node) { return node.Mark().line + 1; }
 
 std::string value_of(const YAML::Node& v, const std::string& file, const std::string& key) {
+  std::string name;
   try {
-    return v.as<std::string>();
+    name = v.as<std::string>();
   } catch (const YAML::Exception&) {
     data_error(file, line_of(v), "'" + key + "': a class name must be a plain value");
   }
+  if (static_cast<long long>(name.size()) > kMaxNameBytes)
+    data_error(file, line_of(v), "'" + key + "': a class name of " + std::to_string(name.size()) +
+                                     " bytes (limit " + std::to_string(kMaxNameBytes) + ")");
+  return name;
+}
+
+void check_name_count(const YAML::Node& node, const std::string& file, const std::string& key) {
+  if (static_cast<long long>(node.size()) > kMaxNames)
+    data_error(file, line_of(node), "'" + key + "': " + std::to_string(node.size()) + " names (limit " +
+                                        std::to_string(kMaxNames) + ")");
 }
 
 int id_of(const YAML::Node& k, const std::string& file, const std::string& key) {
@@ -34,6 +47,7 @@ int id_of(const YAML::Node& k, const std::string& file, const std::string& key) 
 std::vector<std::string> parse_names(const YAML::Node& node, const std::string& file, const std::string& key) {
   std::vector<std::string> names;
   if (!node) return names;
+  if (node.IsSequence() || node.IsMap()) check_name_count(node, file, key);
   if (node.IsSequence()) {
     for (const auto& v : node) names.push_back(value_of(v, file, key));
     return names;
@@ -55,7 +69,15 @@ std::vector<std::string> parse_names(const YAML::Node& node, const std::string& 
   return names;
 }
 
+void check_yaml_size(const std::string& path) {
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(path, ec);
+  if (!ec && size > static_cast<std::uintmax_t>(kMaxYamlBytes))
+    data_error(path, 0, "yaml file of " + std::to_string(size) + " bytes (limit " + std::to_string(kMaxYamlBytes) + ")");
+}
+
 std::vector<std::string> read_names_yaml(const std::string& path) {
+  check_yaml_size(path);
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);

@@ -17,6 +17,16 @@ class Node;
 
 namespace auxft::data {
 
+// Bounds on yaml input (issue 15): a yaml file is at most kMaxYamlBytes (checked
+// before yaml-cpp reads it), a names list at most kMaxNames entries of at most
+// kMaxNameBytes each.
+inline constexpr long long kMaxYamlBytes = 1 << 20;
+inline constexpr long long kMaxNames = 100000;
+inline constexpr long long kMaxNameBytes = 1024;
+
+// Throws DataError "file: ... (limit N)" when the file is larger than kMaxYamlBytes.
+void check_yaml_size(const std::string& path);
+
 // The names in `node` (a list or a map, see above); an absent node gives an
 // empty list. Throws DataError "file:line: 'key': why" naming the bad
 // id or entry.

@@ -10,6 +10,7 @@
 
 #include "data/image_check.h"
 #include "data/names.h"
+#include "util/printable.h"
 #include "util/progress.h"
 
 namespace auxft::data {
@@ -48,11 +49,17 @@ std::map<int, int> parse_idmap(const std::string& file, const YAML::Node& node, 
   return idmap;
 }
 
-std::vector<fs::path> parse_sources(const std::string& file, const YAML::Node& node, const fs::path& root) {
+std::vector<fs::path> parse_sources(const std::string& file, const YAML::Node& node, const fs::path& root,
+                                    bool allow_outside_root) {
   std::vector<fs::path> out;
   auto add = [&](const YAML::Node& n) {
     const fs::path p(n.as<std::string>());
-    out.push_back(p.is_absolute() ? p : (root / p).lexically_normal());
+    const fs::path full = (p.is_absolute() ? p : root / p).lexically_normal();
+    if (!allow_outside_root && !is_inside_root(root, full))
+      data_error(file, n.Mark().line + 1, "split path '" + util::printable(p.string()) +
+                                              "' is outside the dataset root " + util::printable(root.string()) +
+                                              " (use --allow-outside-root to allow it)");
+    out.push_back(full);
   };
   if (node.IsSequence())
     for (const auto& n : node) add(n);
@@ -64,7 +71,7 @@ std::vector<fs::path> parse_sources(const std::string& file, const YAML::Node& n
 }
 
 // The image files of one source: folder, list file or single image.
-std::vector<fs::path> images_of_source(const fs::path& src) {
+std::vector<fs::path> images_of_source(const fs::path& src, const fs::path& root) {
   std::error_code ec;
   if (fs::is_directory(src, ec)) return list_images(src);
   if (!fs::exists(src, ec)) data_error(src.string(), 0, "dataset source does not exist");
@@ -80,7 +87,10 @@ std::vector<fs::path> images_of_source(const fs::path& src) {
       if (line.empty()) continue;
       fs::path p(line);
       if (!p.is_absolute()) p = (src.parent_path() / p).lexically_normal();
-      if (!is_image_file(p)) data_error(src.string(), line_no, "'" + line + "' is not an image file name");
+      if (!root.empty() && !is_inside_root(root, fs::absolute(p).lexically_normal()))
+        data_error(src.string(), line_no, "image path '" + util::printable(line) + "' is outside the dataset root " +
+                                              util::printable(root.string()) + " (use --allow-outside-root to allow it)");
+      if (!is_image_file(p)) data_error(src.string(), line_no, "'" + util::printable(line) + "' is not an image file name");
       out.push_back(p);
     }
     return out;
@@ -90,9 +100,20 @@ std::vector<fs::path> images_of_source(const fs::path& src) {
 
 }  // namespace
 
-DataYaml DataYaml::load(const std::string& path) {
+bool is_inside_root(const fs::path& root, const fs::path& p) {
+  auto r = root.begin(), q = p.begin();
+  for (; r != root.end(); ++r, ++q) {
+    if (r->empty()) continue;  // the trailing "" of "ds/"
+    if (q == p.end() || *r != *q) return false;
+  }
+  return true;
+}
+
+DataYaml DataYaml::load(const std::string& path, const DataYamlOptions& opt) {
   DataYaml d;
   d.file = path;
+  d.allow_outside_root = opt.allow_outside_root;
+  check_yaml_size(path);
   YAML::Node y;
   try {
     y = YAML::LoadFile(path);
@@ -111,7 +132,7 @@ DataYaml DataYaml::load(const std::string& path) {
       if (d.root.filename().empty() && d.root.has_parent_path()) d.root = d.root.parent_path();  // "ds/." -> "ds"
     }
     for (const char* s : {"train", "val", "test"})
-      if (y[s] && !y[s].IsNull()) d.splits[s] = parse_sources(path, y[s], d.root);
+      if (y[s] && !y[s].IsNull()) d.splits[s] = parse_sources(path, y[s], d.root, opt.allow_outside_root);
     d.names = parse_names(y["names"], path, "names");
     d.coarse_names = parse_names(y["coarse_names"], path, "coarse_names");
     d.fine_names = parse_names(y["fine_names"], path, "fine_names");
@@ -159,7 +180,7 @@ YoloDataset YoloDataset::scan(const std::vector<fs::path>& sources, std::vector<
   ds.names_ = std::move(names);
   std::vector<fs::path> images;
   for (const auto& src : sources) {
-    auto part = images_of_source(src);
+    auto part = images_of_source(src, opt.root);
     images.insert(images.end(), part.begin(), part.end());
   }
   LabelOptions lo = opt.labels;
@@ -191,6 +212,7 @@ YoloDataset YoloDataset::scan(const std::vector<fs::path>& sources, std::vector<
 YoloDataset YoloDataset::from_yaml(const DataYaml& yaml, const std::string& split, const ScanOptions& opt) {
   ScanOptions o = opt;
   if (o.prefix == "data") o.prefix = split;
+  if (!yaml.allow_outside_root && o.root.empty()) o.root = yaml.root;
   return scan(yaml.split(split), yaml.names, o);
 }
 

@@ -25,9 +25,22 @@
 
 namespace auxft::data {
 
+// Issue 15 (hostile data): every split source and every entry of a .txt image
+// list must lie inside the dataset root (`path:`, lexically: after making it
+// absolute and resolving "..", before following symlinks; a symlink inside the
+// root pointing elsewhere is followed). Outside it is refused, naming the file
+// (and line), unless allow_outside_root (`--allow-outside-root`).
+struct DataYamlOptions {
+  bool allow_outside_root = false;
+};
+
+// true when `p` (absolute, lexically normal) is `root` or below it.
+bool is_inside_root(const fs::path& root, const fs::path& p);
+
 struct DataYaml {
   std::string file;   // the yaml itself
   fs::path root;      // resolved `path`
+  bool allow_outside_root = false;  // from DataYamlOptions; from_yaml checks list files with it
   std::map<std::string, std::vector<fs::path>> splits;  // "train"/"val"/"test" -> sources
   std::vector<std::string> names;
   // AuXFT evaluation-set extras (empty when absent).
@@ -37,7 +50,7 @@ struct DataYaml {
   std::map<int, int> idmap;
 
   // Throws DataError naming the file (and line) on a missing or malformed key.
-  static DataYaml load(const std::string& path);
+  static DataYaml load(const std::string& path, const DataYamlOptions& opt = {});
   bool has_split(const std::string& split) const;
   const std::vector<fs::path>& split(const std::string& name) const;  // throws if absent
   // The fine classes the idmap keys index: fine_names, else names.
@@ -60,6 +73,8 @@ struct ScanOptions {
   bool verify_images = false;  // check_image_file on every image at scan time
   bool quiet = false;          // no summary line on stderr
   std::string prefix = "data"; // label of the summary line ("train", "val", ...)
+  // Non-empty: entries of .txt image lists must be inside it (see DataYamlOptions).
+  fs::path root;
 };
 
 class YoloDataset {

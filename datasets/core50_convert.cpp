@@ -163,7 +163,8 @@ Scan scan_frames(const Core50ConvertOptions& opt, const fs::path& images, const 
       int kept = 0;
       for (size_t i = 0; i < frames.size(); i += static_cast<size_t>(opt.frame_step)) {
         if (opt.max_frames > 0 && kept >= opt.max_frames) break;
-        const auto& [f, path] = frames[i];
+        const auto& f = frames[i].first;  // not a structured binding: clang < 16 cannot capture one in skip
+        const auto& path = frames[i].second;
         const std::string name = path.filename().string();
         const auto it = boxes.find(f);
         const auto [w, h] = png_size(path);

@@ -8,6 +8,8 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "data/image_header.h"
+
 namespace auxft::datasets {
 
 using data::data_error;
@@ -49,6 +51,8 @@ std::vector<std::string> object_folders(const fs::path& images_dir) {
 
 // The tight box of the mask's foreground (any channel != 0) as a YOLO row.
 std::string mask_row(const fs::path& mask_path, const fs::path& image_path, int fine) {
+  data::check_image_pixels(image_path.string());  // before the decoder allocates (data/image_header.h)
+  data::check_image_pixels(mask_path.string());
   const cv::Mat image = cv::imread(image_path.string(), cv::IMREAD_COLOR);
   if (image.empty()) data_error(image_path.string(), 0, "cannot read the image");
   const cv::Mat mask = cv::imread(mask_path.string(), cv::IMREAD_COLOR);

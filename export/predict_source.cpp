@@ -13,6 +13,7 @@
 
 #include "data/files.h"
 #include "data/image.h"
+#include "util/printable.h"
 
 namespace auxft::exporting {
 namespace fs = std::filesystem;
@@ -190,9 +191,8 @@ fs::path save_crop(const fs::path& out, const std::string& folder, const std::st
                    const nn::Detection& d) {
   const cv::Mat crop = crop_box(img, d);
   if (crop.empty()) return {};
-  std::string dir = folder;
-  std::replace(dir.begin(), dir.end(), '/', '_');
-  const fs::path base = out / "crops" / dir;
+  // A class name is data: "..", "a/b" or control bytes must not pick the folder.
+  const fs::path base = out / "crops" / util::safe_file_component(folder);
   fs::create_directories(base);
   fs::path p = base / (stem + ".jpg");
   for (int n = 2; fs::exists(p); ++n) p = base / (stem + std::to_string(n) + ".jpg");

@@ -106,6 +106,12 @@ std::vector<std::string> read_names(const MetaReader& r, int64_t nc) {
     std::istringstream in(*v);
     for (std::string line; std::getline(in, line);) names.push_back(line);
   }
+  constexpr size_t kMaxNameBytes = 256;  // a class name, not a payload (issue 15)
+  for (size_t i = 0; i < names.size(); ++i)
+    if (names[i].size() > kMaxNameBytes)
+      bad_key(r.path, r.find(kNames) && !r.find(kNames)->empty() ? kNames : kAuxftNames, names[i].substr(0, 40) + "...",
+              "has a name of " + std::to_string(names[i].size()) + " bytes (class " + std::to_string(i) +
+                  "): at most " + std::to_string(kMaxNameBytes));
   return names;
 }
 

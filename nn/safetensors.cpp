@@ -1,6 +1,7 @@
 // safetensors reader and writer (see nn/safetensors.h).
 #include "nn/safetensors.h"
 
+#include "core/float16.h"
 #include "util/atomic_file.h"
 
 #include <unistd.h>
@@ -34,24 +35,6 @@ size_t file_dtype_size(const std::string& dt) {
   return 0;
 }
 
-float half_to_float(uint16_t h) {
-  const uint32_t sign = static_cast<uint32_t>(h & 0x8000u) << 16;
-  const uint32_t exp = (h >> 10) & 0x1fu, mant = h & 0x3ffu;
-  uint32_t bits;
-  if (exp == 0) {
-    // zero or subnormal: mant * 2^-24
-    const float v = std::ldexp(static_cast<float>(mant), -24);
-    return sign ? -v : v;
-  } else if (exp == 31) {
-    bits = sign | 0x7f800000u | (mant << 13);  // inf / nan
-  } else {
-    bits = sign | ((exp + 112u) << 23) | (mant << 13);
-  }
-  return std::bit_cast<float>(bits);
-}
-
-float bf16_to_float(uint16_t b) { return std::bit_cast<float>(static_cast<uint32_t>(b) << 16); }
-
 struct Entry {
   std::string name, dtype;
   Shape shape;
@@ -62,6 +45,22 @@ uint64_t get_u64(const nlohmann::json& j, const std::string& path, const std::st
   if (!j.is_number_unsigned() && !(j.is_number_integer() && j.get<int64_t>() >= 0))
     fail(path, what + " is not a non-negative integer");
   return j.get<uint64_t>();
+}
+
+// safetensors' own rule (its validate()): sorted by offset, the tensors tile
+// the data section exactly, from byte 0 to its end, with no gap and nothing after.
+void check_contiguous(const std::string& path, const std::vector<Entry>& sorted, uint64_t data_size) {
+  uint64_t expected = 0;
+  for (const Entry& e : sorted) {
+    if (e.begin != expected)
+      fail(path, "tensor '" + e.name + "': data_offsets [" + std::to_string(e.begin) + ", " + std::to_string(e.end) +
+                     "] leave a gap: the data of the tensors must be contiguous, this one starting at byte " +
+                     std::to_string(expected));
+    expected = e.end;
+  }
+  if (expected != data_size)
+    fail(path, std::to_string(data_size - expected) + " bytes after the last tensor's data (the data section has " +
+                   std::to_string(data_size) + " bytes, the tensors use " + std::to_string(expected) + ")");
 }
 
 }  // namespace
@@ -84,6 +83,9 @@ SafetensorsFile read_safetensors(const std::string& path, DType float_dtype) {
   in.read(reinterpret_cast<char*>(len_bytes), 8);
   uint64_t header_len = 0;
   for (int i = 7; i >= 0; --i) header_len = (header_len << 8) | len_bytes[i];
+  if (header_len > kMaxSafetensorsHeaderBytes)  // safetensors' own MAX_HEADER_SIZE, before the header is allocated
+    fail(path, "corrupt header: header length " + std::to_string(header_len) + " exceeds the safetensors limit of " +
+                   std::to_string(kMaxSafetensorsHeaderBytes) + " bytes");
   if (header_len > file_size - 8)
     fail(path, "corrupt header: header length " + std::to_string(header_len) + " exceeds the file size " +
                    std::to_string(file_size) + " (truncated or not a safetensors file)");
@@ -149,6 +151,7 @@ SafetensorsFile read_safetensors(const std::string& path, DType float_dtype) {
   for (size_t i = 1; i < entries.size(); ++i)
     if (entries[i].begin < entries[i - 1].end)
       fail(path, "tensors '" + entries[i - 1].name + "' and '" + entries[i].name + "' have overlapping data");
+  check_contiguous(path, entries, data_size);
 
   std::vector<unsigned char> buf;
   for (const Entry& e : entries) {
@@ -180,7 +183,7 @@ SafetensorsFile read_safetensors(const std::string& path, DType float_dtype) {
         for (int64_t i = 0; i < n; ++i) {
           uint16_t h;
           std::memcpy(&h, buf.data() + 2 * i, 2);
-          d[i] = half ? half_to_float(h) : bf16_to_float(h);
+          d[i] = half ? core::half_to_float(h) : core::bf16_to_float(h);
         }
       }
       t = src.dtype() == float_dtype ? src : src.to(float_dtype);
@@ -215,28 +218,14 @@ void write_safetensors(const std::string& path, const NamedTensors& tensors,
   std::string h = header.dump();
   h.append((8 - h.size() % 8) % 8, ' ');  // align the data section to 8 bytes
 
-  const std::string tmp = util::temp_path_for(path).string();
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) fail(path, "cannot create the temporary file " + tmp);
-    unsigned char len_bytes[8];
-    uint64_t n = h.size();
-    for (int i = 0; i < 8; ++i) len_bytes[i] = static_cast<unsigned char>(n >> (8 * i));
-    out.write(reinterpret_cast<const char*>(len_bytes), 8);
-    out.write(h.data(), static_cast<std::streamsize>(h.size()));
-    for (const Tensor& c : data)
-      out.write(static_cast<const char*>(c.raw_data()), static_cast<std::streamsize>(c.numel() * dtype_size(c.dtype())));
-    out.flush();
-    if (!out) {
-      std::remove(tmp.c_str());
-      fail(path, "write failed (disk full?)");
-    }
-  }
-  try {
-    util::commit_file(tmp, path);
-  } catch (const std::exception& e) {
-    fail(path, e.what());
-  }
+  unsigned char len_bytes[8];
+  const uint64_t n = h.size();
+  for (int i = 0; i < 8; ++i) len_bytes[i] = static_cast<unsigned char>(n >> (8 * i));
+  std::vector<std::string_view> parts{std::string_view(reinterpret_cast<const char*>(len_bytes), 8), h};
+  for (const Tensor& c : data)
+    parts.emplace_back(static_cast<const char*>(c.raw_data()), static_cast<size_t>(c.numel()) * dtype_size(c.dtype()));
+  // The one write path: a full or read-only disk reads "<errno text> writing <path>", no temp file stays.
+  util::write_file_atomic_parts(path, parts);
 }
 
 void save_weights(const Module& m, const std::string& path, const std::map<std::string, std::string>& metadata) {

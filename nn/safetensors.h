@@ -12,7 +12,8 @@
 //
 // Every defect of a file (too short, a header length beyond the file,
 // malformed JSON, a missing or ill-typed field, an unknown dtype, offsets out
-// of range, overlapping or not matching the shape) throws
+// of range, overlapping, leaving gaps or trailing bytes, or not matching the
+// shape; a header over 100 MB, safetensors' own limit) throws
 // std::runtime_error("safetensors: <path>: <what>"); nothing is read out of
 // bounds.
 #pragma once
@@ -24,6 +25,8 @@
 #include "nn/module.h"
 
 namespace auxft::nn {
+
+inline constexpr uint64_t kMaxSafetensorsHeaderBytes = 100'000'000;  // safetensors' MAX_HEADER_SIZE
 
 struct SafetensorsFile {
   NamedTensors tensors;  // in data-offset order

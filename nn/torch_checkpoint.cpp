@@ -1,5 +1,7 @@
 #include "nn/torch_checkpoint.h"
 
+#include "core/float16.h"
+
 #include <bit>
 #include <cstring>
 #include <stdexcept>
@@ -8,20 +10,6 @@ namespace auxft::nn {
 namespace {
 
 constexpr int kMaxModuleDepth = 64;  // ultralytics trees are ~5 deep; a cycle or a crafted chain stops here
-
-// IEEE half -> float, exact (subnormals, infinities and NaN included).
-float half_to_float(uint16_t h) {
-  const uint32_t sign = static_cast<uint32_t>(h & 0x8000u) << 16;
-  uint32_t exp = (h >> 10) & 0x1f, mant = h & 0x3ffu;
-  if (exp == 0x1f) return std::bit_cast<float>(sign | 0x7f800000u | (mant << 13));
-  if (exp == 0) {
-    if (mant == 0) return std::bit_cast<float>(sign);
-    exp = 127 - 15 + 1;
-    while (!(mant & 0x400u)) mant <<= 1, --exp;  // normalise the subnormal
-    return std::bit_cast<float>(sign | (exp << 23) | ((mant & 0x3ffu) << 13));
-  }
-  return std::bit_cast<float>(sign | ((exp + 127 - 15) << 23) | (mant << 13));
-}
 
 template <typename T> T load(const char* p) {
   T v;
@@ -32,8 +20,8 @@ template <typename T> T load(const char* p) {
 double element(const char* p, const std::string& type) {
   if (type == "torch.FloatStorage") return load<float>(p);
   if (type == "torch.DoubleStorage") return load<double>(p);
-  if (type == "torch.HalfStorage") return half_to_float(load<uint16_t>(p));
-  return std::bit_cast<float>(static_cast<uint32_t>(load<uint16_t>(p)) << 16);  // BFloat16Storage
+  if (type == "torch.HalfStorage") return core::half_to_float(load<uint16_t>(p));
+  return core::bf16_to_float(load<uint16_t>(p));  // BFloat16Storage
 }
 
 }  // namespace

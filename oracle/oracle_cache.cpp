@@ -8,13 +8,15 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdint>
 #include <cerrno>
 #include <cstring>
 #include <unordered_map>
 
 #include "core/ops/ops.h"
-#include "oracle/float16.h"
+#include "core/float16.h"
 #include "oracle/oracle_cache_format.h"
+#include "util/printable.h"
 
 namespace auxft::oracle {
 
@@ -140,6 +142,7 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
   if (!fs::exists(mpath)) throw CacheError("oracle cache " + dir + ": no " + kManifest + " (not a cache folder?)");
   json j;
   uint8_t fp[8];
+  ManifestShape shape;
   std::vector<std::pair<std::string, bool>> shard_info;  // file, complete
   std::string text;
   try {
@@ -151,26 +154,33 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
     j = json::parse(text);
     if (j.value("format", "") != kFormatName || j.value("version", 0) != static_cast<int>(kVersion))
       throw CacheError("not an auxft oracle cache of version " + std::to_string(kVersion));
+    shape = check_manifest_shape(j);  // before anything multiplies or allocates by them
     m.cfg = config_from_json(j.at("config"));
-    m.gh = j.at("config").at("grid").at(0).get<int64_t>();
-    m.gw = j.at("config").at("grid").at(1).get<int64_t>();
+    m.gh = shape.grid_h;
+    m.gw = shape.grid_w;
     m.root = data_root.empty() ? j.at("data").at("root").get<std::string>() : data_root;
     m.complete = j.at("complete").get<bool>();
     for (const auto& e : j.at("entries")) {
+      const std::string at = "entries[" + std::to_string(m.entries.size()) + "]";
       Impl::Entry x;
       x.key = e.at("key").get<std::string>();
-      x.size = e.at("size").get<int64_t>();
-      x.mtime_ns = e.at("mtime_ns").get<int64_t>();
+      x.size = manifest_int(e.at("size"), at + ".size", 0, INT64_MAX);
+      x.mtime_ns = manifest_int(e.at("mtime_ns"), at + ".mtime_ns", INT64_MIN, INT64_MAX);
       x.error = e.value("error", "");
-      m.index[x.key] = static_cast<int64_t>(m.entries.size());
+      if (!m.index.emplace(x.key, static_cast<int64_t>(m.entries.size())).second)
+        throw CacheError(at + ".key '" + util::printable(x.key) + "' appears twice");
       m.entries.push_back(std::move(x));
     }
     fingerprint_bytes(j.at("fingerprint").get<std::string>(), fp);
     for (const auto& sj : j.at("shards")) {
+      const int64_t k = static_cast<int64_t>(shard_info.size());
+      const std::string at = "shards[" + std::to_string(k) + "]";
       const std::string file = sj.at("file").get<std::string>();
       if (!is_plain_file_name(file))
-        throw CacheError("shards[" + std::to_string(shard_info.size()) + "].file '" + file +
-                         "' is not a plain file name in the cache folder");
+        throw CacheError(at + ".file '" + file + "' is not a plain file name in the cache folder");
+      // first and count are implied by the position; written for readers of the JSON, checked here.
+      if (sj.contains("first")) manifest_int(sj["first"], at + ".first", k * shape.shard_size, k * shape.shard_size);
+      if (sj.contains("count")) manifest_int(sj["count"], at + ".count", shape.shard_count(k), shape.shard_count(k));
       shard_info.emplace_back(file, sj.at("complete").get<bool>());
     }
   } catch (const CacheError& e) {
@@ -179,12 +189,9 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
     throw CacheError("oracle cache " + dir + ": malformed " + mpath + ": " + e.what());
   }
   m.canonical_root = m.root.empty() ? fs::path() : fs::weakly_canonical(fs::absolute(m.root));
-  m.C = m.cfg.oracle.channels;
-  m.shard_size = m.cfg.shard_size;
-  m.entry_bytes = static_cast<uint64_t>(2 * m.C * m.gh * m.gw);
-  if (m.shard_size <= 0 || static_cast<int64_t>(shard_info.size()) !=
-                               (static_cast<int64_t>(m.entries.size()) + m.shard_size - 1) / m.shard_size)
-    throw CacheError("oracle cache " + dir + ": the shard table does not cover the entries");
+  m.C = shape.channels;
+  m.shard_size = shape.shard_size;
+  m.entry_bytes = shape.entry_bytes();
   for (const auto& [file, complete] : shard_info) {
     Impl::Shard s;
     s.complete = complete;
@@ -201,6 +208,13 @@ OracleCache OracleCache::open(const std::string& dir, const std::string& data_ro
       struct stat st;
       if (::fstat(fd, &st) != 0) st.st_size = 0;
       s.len = static_cast<size_t>(st.st_size);
+      if (static_cast<uint64_t>(st.st_size) != shape.shard_file_bytes(k)) {
+        ::close(fd);
+        throw CacheError("oracle cache " + dir + ": " + path + ": " + std::to_string(st.st_size) + " bytes, " +
+                         mpath + " implies " + std::to_string(shape.shard_file_bytes(k)) + " (" +
+                         std::to_string(shape.shard_count(k)) + " entries of " + std::to_string(m.entry_bytes) +
+                         " bytes after the header)");
+      }
       void* p = s.len ? ::mmap(nullptr, s.len, PROT_READ, MAP_SHARED, fd, 0) : MAP_FAILED;
       const std::string map_error = s.len ? std::strerror(errno) : "empty file";
       ::close(fd);
@@ -254,9 +268,9 @@ Tensor OracleCache::get(const std::string& image_path, bool flip, bool check_sta
     const uint16_t* s = src + r * w;
     float* d = dst + r * w;
     if (flip)
-      for (int64_t x = 0; x < w; ++x) d[x] = half_to_float(s[w - 1 - x]);
+      for (int64_t x = 0; x < w; ++x) d[x] = core::half_to_float(s[w - 1 - x]);
     else
-      for (int64_t x = 0; x < w; ++x) d[x] = half_to_float(s[x]);
+      for (int64_t x = 0; x < w; ++x) d[x] = core::half_to_float(s[x]);
   }
   return out;
 }

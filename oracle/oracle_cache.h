@@ -33,6 +33,7 @@
 
 #include "core/tensor.h"
 #include "data/files.h"
+#include "data/yolo_dataset.h"
 #include "oracle/oracle.h"
 
 namespace auxft::oracle {
@@ -71,9 +72,10 @@ std::string cache_key(const fs::path& image, const fs::path& root);
 // File size and modification time (ns). Throws CacheError if it cannot stat.
 void file_stamp(const std::string& path, int64_t& size, int64_t& mtime_ns);
 
-// The images of the given splits of a data.yaml, deduplicated and sorted by key.
+// The images of the given splits of a data.yaml, deduplicated and sorted by
+// key; yaml_opt as `auxft cache-oracle --allow-outside-root` sets it.
 std::vector<CacheImage> plan_cache_images(const std::string& data_yaml, const std::vector<std::string>& splits,
-                                          std::string* root_out = nullptr);
+                                          std::string* root_out = nullptr, const data::DataYamlOptions& yaml_opt = {});
 
 // Loads an image as the oracle input (3, imgsz, imgsz) float32 RGB in [0,1];
 // throws when it cannot. An exception about the image (CacheError, a decode
@@ -89,8 +91,17 @@ CacheImageLoader default_cache_loader(const CacheConfig& cfg);
 // instead of creating multi-GB shards.
 inline constexpr int kMaxCacheImgsz = 2048;
 inline constexpr uint64_t kMaxShardBytes = uint64_t{4} << 30;  // 4 GiB
+// Bounds of the numbers a manifest or shard header may hold (issue 15): the
+// largest DINOv2 width is 1536, a grid side is at most kMaxCacheImgsz / 14,
+// the CLI's --shard-size is at most 10^6. Within them no size computed from a
+// manifest can overflow 64 bits, and a crafted manifest is refused by key.
+inline constexpr int64_t kMaxCacheChannels = 4096;
+inline constexpr int64_t kMaxCacheGrid = kMaxCacheImgsz / 14;  // 146 cells per side
+inline constexpr int64_t kMaxCacheShardSize = int64_t{1} << 20;
+inline constexpr int64_t kMaxCacheEntries = 100000000;
 // Throws CacheError unless imgsz is a positive multiple of the oracle's patch
-// of at most kMaxCacheImgsz, shard_size is positive with a shard of at most
+// of at most kMaxCacheImgsz, the channels and grid are within the bounds
+// above, shard_size is in [1, kMaxCacheShardSize] with a shard of at most
 // kMaxShardBytes, and resize is "linear" or "eval".
 void check_cache_config(const CacheConfig& cfg);
 
@@ -111,6 +122,7 @@ struct CacheWriteReport {
   int64_t corrupt = 0;  // entries of earlier runs whose checksum failed, recomputed (part of computed)
   int64_t shards = 0, shards_written = 0, shards_reused = 0;
   int64_t overflowed = 0;  // feature values beyond the float16 range (stored as +-inf)
+  std::vector<std::string> failed_examples;  // "<image key>: <reason>" of the first few failed images, by key
   double seconds = 0;
   std::string summary() const;
 };

@@ -14,6 +14,7 @@
 
 #include "util/sha256.h"
 #include "util/atomic_file.h"
+#include "util/write_error.h"
 
 namespace auxft::oracle::cache_format {
 
@@ -91,6 +92,13 @@ std::string decode_header(const uint8_t* p, uint64_t avail, uint64_t file_len, S
   h.entry_bytes = get<uint64_t>(p, 40);
   h.data_offset = get<uint64_t>(p, 48);
   std::memcpy(h.fingerprint, p + 56, 8);
+  // Bounded first: 2*C*h*w and entry_bytes*count then cannot wrap 64 bits.
+  if (h.C < 1 || h.C > kMaxCacheChannels || h.h < 1 || h.h > kMaxCacheGrid || h.w < 1 || h.w > kMaxCacheGrid)
+    return "entry shape " + std::to_string(h.C) + "x" + std::to_string(h.h) + "x" + std::to_string(h.w) +
+           " out of range (channels 1.." + std::to_string(kMaxCacheChannels) + ", grid 1.." +
+           std::to_string(kMaxCacheGrid) + " per side)";
+  if (h.count > kMaxCacheShardSize)
+    return "count " + std::to_string(h.count) + " is larger than " + std::to_string(kMaxCacheShardSize);
   if (h.entry_bytes != uint64_t{2} * h.C * h.h * h.w) return "entry size does not match C*h*w*2";
   if (h.data_offset != data_offset_for(h.count)) return "bad data offset";
   if (avail < h.data_offset) return "entry table extends beyond the bytes read";
@@ -244,22 +252,25 @@ void fsync_dir(const std::string& dir) {
 void write_durable(const std::string& path, const std::string& bytes) {
   const std::string tmp = util::temp_path_for(path).string();
   const int fd = ::open(tmp.c_str(), O_CREAT | O_TRUNC | O_WRONLY, 0644);
-  if (fd < 0) throw CacheError("oracle cache: cannot create " + tmp + ": " + errno_str());
+  if (fd < 0) throw CacheError("oracle cache: " + util::write_error_message(path, errno));
   uint64_t done = 0;
   while (done < bytes.size()) {
     const ssize_t w = ::write(fd, bytes.data() + done, bytes.size() - done);
     if (w < 0 && errno == EINTR) continue;
     if (w <= 0) {
-      const std::string why = errno_str();
+      const int err = w == 0 ? ENOSPC : errno;
       ::close(fd);
       ::unlink(tmp.c_str());
-      throw CacheError("oracle cache: write to " + tmp + " failed (disk full?): " + why);
+      throw CacheError("oracle cache: " + util::write_error_message(path, err));
     }
     done += static_cast<uint64_t>(w);
   }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
+  // fsync and close report a deferred ENOSPC/EIO; the fd is closed either way.
+  int err = ::fsync(fd) != 0 ? errno : 0;
+  if (::close(fd) != 0 && err == 0) err = errno;
+  if (err != 0) {
     ::unlink(tmp.c_str());
-    throw CacheError("oracle cache: fsync of " + tmp + " failed: " + errno_str());
+    throw CacheError("oracle cache: " + util::write_error_message(path, err));
   }
   try {
     util::commit_file(tmp, path);  // the one rename, with the kill-test fault hook

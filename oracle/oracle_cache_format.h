@@ -57,6 +57,22 @@ std::string encode_header(const ShardHeader& h);
 // readable at p, the file is `file_len` bytes long. Returns "" or what is wrong.
 std::string decode_header(const uint8_t* p, uint64_t avail, uint64_t file_len, ShardHeader& h);
 
+// The sizes a manifest implies, each bounded (oracle/oracle_cache.h, kMaxCache*).
+struct ManifestShape {
+  int64_t channels = 0, grid_h = 0, grid_w = 0, shard_size = 0, entries = 0, shards = 0;
+  uint64_t entry_bytes() const;                 // 2 * C * h * w
+  int64_t shard_count(int64_t k) const;         // entries of shard k
+  uint64_t shard_file_bytes(int64_t k) const;   // the exact size of shard k's file
+};
+// Reads and bounds config.oracle.channels, config.grid, config.shard_size and
+// the lengths of entries and shards (which must be ceil(entries / shard_size)).
+// Throws CacheError naming the key, the value and the rule; nlohmann's
+// exceptions for missing keys.
+ManifestShape check_manifest_shape(const nlohmann::json& manifest);
+// v as an integer in [lo, hi]; throws CacheError naming `key` otherwise
+// (a float or a string included).
+int64_t manifest_int(const nlohmann::json& v, const std::string& key, int64_t lo, int64_t hi);
+
 uint64_t fnv1a64(const void* data, uint64_t n);
 uint64_t stamp_of(const CacheImage& im);
 std::string shard_name(int64_t k);  // "shard-00042.bin"

@@ -3,6 +3,9 @@
 // of the folder (another configuration refused or overwritten, leftovers of
 // killed runs removed).
 #include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <system_error>
 
 #include "oracle/oracle_cache_writer_steps.h"
 
@@ -39,7 +42,27 @@ json build_manifest(const Plan& p, const CacheWriteOptions& opt, const std::vect
   return m;
 }
 
-void write_manifest(const Plan& p, const json& m) { write_durable(p.dir + "/" + kManifest, m.dump(1) + "\n"); }
+namespace {
+
+bool file_holds(const std::string& path, const std::string& bytes) {
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(path, ec);
+  if (ec || size != bytes.size()) return false;
+  std::ifstream in(path, std::ios::binary);
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return text == bytes;  // a failed read gives fewer bytes
+}
+
+}  // namespace
+
+// A manifest that already holds these bytes is left alone: a rerun on a
+// complete cache writes nothing, so it also verifies a cache on a read-only disk.
+void write_manifest(const Plan& p, const json& m) {
+  const std::string path = p.dir + "/" + kManifest;
+  const std::string bytes = m.dump(1) + "\n";
+  if (file_holds(path, bytes)) return;
+  write_durable(path, bytes);
+}
 
 namespace {
 

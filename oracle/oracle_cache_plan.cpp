@@ -39,8 +39,8 @@ std::string CacheWriteReport::summary() const {
 }
 
 std::vector<CacheImage> plan_cache_images(const std::string& data_yaml, const std::vector<std::string>& splits,
-                                          std::string* root_out) {
-  const DataYaml yaml = DataYaml::load(data_yaml);
+                                          std::string* root_out, const data::DataYamlOptions& yaml_opt) {
+  const DataYaml yaml = DataYaml::load(data_yaml, yaml_opt);
   const std::string root = fs::weakly_canonical(yaml.root).string();
   if (root_out) *root_out = root;
   std::map<std::string, CacheImage> by_key;
@@ -106,10 +106,17 @@ void check_cache_config(const CacheConfig& cfg) {
   if (cfg.imgsz > kMaxCacheImgsz)
     throw CacheError("oracle cache: " + imgsz + " is larger than " + std::to_string(kMaxCacheImgsz) +
                      " (the largest canvas a cache is made at; training runs at 672)");
+  // What the reader accepts (oracle_cache_bounds.cpp): never write a cache it would refuse.
+  if (cfg.oracle.channels > kMaxCacheChannels || cfg.imgsz / patch > kMaxCacheGrid)
+    throw CacheError("oracle cache: oracle " + cfg.oracle.name + " gives " + std::to_string(cfg.oracle.channels) +
+                     " channels on a " + std::to_string(cfg.imgsz / patch) + "-cell grid at " + imgsz +
+                     "; a cache holds at most " + std::to_string(kMaxCacheChannels) + " channels and " +
+                     std::to_string(kMaxCacheGrid) + " cells per side");
   if (cfg.resize != "linear" && cfg.resize != "eval")
     throw CacheError("oracle cache: resize must be 'linear' or 'eval', got '" + cfg.resize + "'");
   const std::string shard = "shard size " + std::to_string(cfg.shard_size);
-  if (cfg.shard_size <= 0) throw CacheError("oracle cache: " + shard + " must be positive");
+  if (cfg.shard_size <= 0 || cfg.shard_size > kMaxCacheShardSize)
+    throw CacheError("oracle cache: " + shard + " must be in 1.." + std::to_string(kMaxCacheShardSize));
   const int64_t grid = cfg.imgsz / patch;
   const uint64_t entry_bytes = uint64_t{2} * static_cast<uint64_t>(cfg.oracle.channels * grid * grid);
   const uint64_t n = static_cast<uint64_t>(cfg.shard_size);

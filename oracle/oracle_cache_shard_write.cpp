@@ -15,10 +15,11 @@
 #include <future>
 #include <system_error>
 
-#include "oracle/float16.h"
+#include "core/float16.h"
 #include "oracle/oracle_cache_ranks.h"
 #include "oracle/oracle_cache_writer_steps.h"
 #include "util/atomic_file.h"
+#include "util/write_error.h"
 
 namespace auxft::oracle::cache_writer {
 
@@ -111,19 +112,19 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
   TempShard tmp;
   tmp.path = path + ".tmp." + std::to_string(::getpid());
   tmp.fd = ::open(tmp.path.c_str(), O_CREAT | O_TRUNC | O_WRONLY | O_CLOEXEC, 0644);
-  if (tmp.fd < 0) throw CacheError("oracle cache: cannot create " + tmp.path + ": " + std::strerror(errno));
+  if (tmp.fd < 0) throw CacheError("oracle cache: " + util::write_error_message(path, errno));
   auto pwrite_all = [&](const void* data, uint64_t len, uint64_t off) {
     const auto* c = static_cast<const char*>(data);
     while (len > 0) {
       const ssize_t w = ::pwrite(tmp.fd, c, len, static_cast<off_t>(off));
       if (w < 0 && errno == EINTR) continue;
       if (w <= 0)
-        throw CacheError("oracle cache: write to " + tmp.path + " failed (disk full?): " + std::strerror(errno));
+        throw CacheError("oracle cache: " + util::write_error_message(path, w == 0 ? ENOSPC : errno));
       c += w, off += static_cast<uint64_t>(w), len -= static_cast<uint64_t>(w);
     }
   };
   if (::ftruncate(tmp.fd, static_cast<off_t>(h.data_offset + h.entry_bytes * h.count)) != 0)
-    throw CacheError("oracle cache: cannot size " + tmp.path + ": " + std::strerror(errno));
+    throw CacheError("oracle cache: " + util::write_error_message(path, errno));
 
   // The verified entries of the file on disk, copied as they are.
   std::vector<int64_t> todo;  // global indices to compute
@@ -201,7 +202,7 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
       } else {
         const float* f = feats.data<float>() + static_cast<int64_t>(j++) * per;
         for (int64_t e = 0; e < per; ++e) {
-          half[static_cast<size_t>(e)] = float_to_half(f[e]);
+          half[static_cast<size_t>(e)] = core::float_to_half(f[e]);
           rep.overflowed += (half[static_cast<size_t>(e)] & 0x7FFFu) == 0x7C00u;
         }
         r.status = 0;
@@ -217,7 +218,7 @@ void compute_shard(const Plan& p, int64_t k, const std::vector<CacheImage>& imag
   }
   const std::string head = encode_header(h);
   pwrite_all(head.data(), head.size(), 0);
-  if (::fsync(tmp.fd) != 0) throw CacheError("oracle cache: fsync of " + tmp.path + " failed: " + std::strerror(errno));
+  if (::fsync(tmp.fd) != 0) throw CacheError("oracle cache: " + util::write_error_message(path, errno));
   ::close(tmp.fd);
   tmp.fd = -1;
   try {

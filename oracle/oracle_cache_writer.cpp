@@ -22,6 +22,7 @@
 
 #include "oracle/oracle_cache_ranks.h"
 #include "oracle/oracle_cache_writer_steps.h"
+#include "util/write_error.h"
 
 namespace auxft::oracle {
 
@@ -30,19 +31,29 @@ using namespace cache_writer;
 
 namespace {
 
-// Holds an exclusive flock on CACHE/.lock for the writer's lifetime.
+// Holds an exclusive flock on CACHE/.lock for the writer's lifetime. On a
+// read-only disk the existing lock file is locked through a read-only
+// descriptor (flock needs no write access), and with no lock file there is
+// none to take: this run can then only verify a complete cache, and any
+// write it tries fails naming the file (util/write_error.h).
 class DirLock {
  public:
   explicit DirLock(const std::string& dir) {
     const std::string path = dir + "/.lock";
-    fd_ = ::open(path.c_str(), O_CREAT | O_RDWR, 0644);
-    if (fd_ < 0) throw CacheError("oracle cache: cannot create " + path + ": " + std::strerror(errno));
+    fd_ = ::open(path.c_str(), O_CREAT | O_RDWR | O_CLOEXEC, 0644);
+    if (fd_ < 0 && errno == EROFS) {
+      fd_ = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+      if (fd_ < 0 && errno == ENOENT) return;
+    }
+    if (fd_ < 0) throw CacheError("oracle cache: " + util::write_error_message(path, errno));
     if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
       ::close(fd_);
       throw CacheError("oracle cache " + dir + " is being written by another cache-oracle run");
     }
   }
-  ~DirLock() { ::close(fd_); }  // releases the lock
+  ~DirLock() {
+    if (fd_ >= 0) ::close(fd_);  // releases the lock
+  }
   DirLock(const DirLock&) = delete;
   DirLock& operator=(const DirLock&) = delete;
 
@@ -220,6 +231,9 @@ CacheWriteReport write_oracle_cache(const std::string& dir, const CacheConfig& c
     }
   }
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  constexpr size_t kFailedExamples = 5;  // for the summary's WARNING line (apps/cmd_cache_oracle.cpp)
+  for (auto it = errors.begin(); it != errors.end() && rep.failed_examples.size() < kFailedExamples; ++it)
+    rep.failed_examples.push_back(it->first + ": " + it->second);
   if (rep.images > 0 && rep.failed == rep.images && g.is_main()) {
     const auto& [key, why] = *errors.begin();
     throw CacheError("oracle cache " + dir + ": all " + std::to_string(rep.images) + " images failed (the first, " +

@@ -100,7 +100,9 @@ std::vector<PersonalDetection> Personalizer::detect(const exporting::NetworkInpu
 std::vector<PersonalDetection> Personalizer::detect(const exporting::NetworkInput& in, const nn::NmsOptions& nms,
                                                     bool consider_coarse) {
   check_input(in);
-  std::vector<nn::Detection> dets = fx_.run(in, nms).on_input;
+  exporting::ImagePrediction pred = fx_.run(in, nms);
+  last_timing_ = {pred.ms_inf, pred.ms_post};
+  std::vector<nn::Detection> dets = std::move(pred.on_input);
   ConditionalLearner learner(consider_coarse);
   learner.load(store_.prototypes(consider_coarse));
   std::vector<PersonalDetection> out;

@@ -61,6 +61,11 @@ class Personalizer {
   std::vector<PersonalDetection> detect(const exporting::NetworkInput& in, const nn::NmsOptions& nms,
                                         bool consider_coarse);
   int imgsz() const { return imgsz_; }
+  // The forward and NMS times of the last detect() (export/predict.h ms_inf, ms_post).
+  struct Timing {
+    double inference_ms = 0, nms_ms = 0;
+  };
+  const Timing& last_timing() const { return last_timing_; }
 
  private:
   void check_input(const exporting::NetworkInput& in) const;
@@ -68,6 +73,7 @@ class Personalizer {
   FeatureExtractor fx_;
   PrototypeStore& store_;
   int imgsz_;
+  Timing last_timing_;
 };
 
 }  // namespace auxft::personalize

@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cfloat>
 #include <climits>
 #include <cmath>
 #include <cstdio>
@@ -18,8 +19,11 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <set>
+#include <system_error>
 
 #include "util/atomic_file.h"
+#include "util/printable.h"
+#include "util/write_error.h"
 
 namespace auxft::personalize {
 namespace {
@@ -50,6 +54,74 @@ std::optional<int64_t> bounded_integer(const json& e, const char* key, const std
     return std::nullopt;
   }
   return v.get<int64_t>();
+}
+
+// Why `name` cannot be an instance name ("" when it can): empty, longer than
+// kMaxNameBytes, or holding a control byte (it is printed and drawn).
+std::string name_error(const std::string& name) {
+  if (name.empty()) return "empty instance name";
+  if (name.size() > PrototypeStore::kMaxNameBytes)
+    return "instance name of " + std::to_string(name.size()) + " bytes, at most " +
+           std::to_string(PrototypeStore::kMaxNameBytes) + " are allowed";
+  for (unsigned char c : name)
+    if (c < 0x20 || c == 0x7f) {
+      char hex[8];
+      std::snprintf(hex, sizeof hex, "0x%02x", c);
+      return "instance name '" + util::printable(name) + "' holds the control character " + hex;
+    }
+  return "";
+}
+
+// The store file's bytes: a regular file (a FIFO would block the read) of
+// at most kMaxStoreBytes, checked before it is read.
+std::string read_store_text(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const fs::file_status st = fs::status(path, ec);
+  if (ec || !fs::exists(st)) throw StoreError(path + ": cannot open the prototype store");
+  if (!fs::is_regular_file(st)) throw StoreError(path + ": not a regular file");
+  const uintmax_t size = fs::file_size(path, ec);
+  if (ec) throw StoreError(path + ": cannot open the prototype store: " + ec.message());
+  if (size > PrototypeStore::kMaxStoreBytes)
+    throw StoreError(path + ": " + std::to_string(size) + " bytes, larger than the limit of a prototype store (" +
+                     std::to_string(PrototypeStore::kMaxStoreBytes) + " bytes)");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw StoreError(path + ": cannot open the prototype store");
+  std::string text(static_cast<size_t>(size), '\0');
+  in.read(text.data(), static_cast<std::streamsize>(size));
+  text.resize(static_cast<size_t>(in.gcount()));
+  return text;
+}
+
+// e["mean"] as floats: an array of dim numbers, each a finite float (a
+// double beyond the float range would be undefined behaviour to convert).
+std::optional<std::vector<float>> read_mean(const json& e, int64_t dim, std::string* why) {
+  const json& m = e.at("mean");
+  if (!m.is_array() || static_cast<int64_t>(m.size()) != dim) {
+    *why = "vector of length " + (m.is_array() ? std::to_string(m.size()) : std::string(m.type_name())) +
+           ", dim is " + std::to_string(dim);
+    return std::nullopt;
+  }
+  std::vector<float> out(m.size());
+  for (size_t d = 0; d < m.size(); ++d) {
+    const bool ok = m[d].is_number() && std::isfinite(m[d].get<double>()) &&
+                    std::fabs(m[d].get<double>()) <= static_cast<double>(FLT_MAX);
+    if (!ok) {
+      *why = "non-finite values (mean[" + std::to_string(d) + "] " + m[d].dump() + ")";
+      return std::nullopt;
+    }
+    out[d] = static_cast<float>(m[d].get<double>());
+  }
+  return out;
+}
+
+// create_directories(dir), a failure worded like every failed write
+// (util/write_error.h): "read-only file system writing <dir>".
+void make_parent_folder(const std::filesystem::path& file) {
+  if (!file.has_parent_path()) return;
+  std::error_code ec;
+  std::filesystem::create_directories(file.parent_path(), ec);
+  if (ec) throw StoreError(util::write_error_message(file.parent_path(), ec.value()));
 }
 
 std::string instance_list(const std::vector<StoreInstance>& instances) {
@@ -83,7 +155,7 @@ void PrototypeStore::remove(const std::string& name) {
 }
 
 void PrototypeStore::rename(const std::string& from, const std::string& to) {
-  if (to.empty()) throw StoreError("rename '" + from + "': empty new name");
+  if (const std::string why = name_error(to); !why.empty()) throw StoreError("rename '" + from + "': " + why);
   if (!find(from)) throw StoreError("no instance '" + from + "' (" + instance_list(instances) + ")");
   if (from != to && find(to)) throw StoreError("rename '" + from + "': an instance '" + to + "' exists already");
   for (StoreInstance& s : instances)
@@ -92,8 +164,11 @@ void PrototypeStore::rename(const std::string& from, const std::string& to) {
 
 const StoreInstance& PrototypeStore::enroll(const std::string& name, int coarse, const std::string& coarse_name,
                                             const std::vector<float>& v) {
-  if (name.empty()) throw StoreError("enroll: empty instance name");
+  if (const std::string why = name_error(name); !why.empty()) throw StoreError("enroll: " + why);
   if (v.empty() || !all_finite(v)) throw StoreError("enroll '" + name + "': empty or non-finite feature vector");
+  if (static_cast<int64_t>(v.size()) > kMaxDim)
+    throw StoreError("enroll '" + name + "': vector of length " + std::to_string(v.size()) + ", at most " +
+                     std::to_string(kMaxDim));
   if (dim == 0) dim = static_cast<int64_t>(v.size());
   if (static_cast<int64_t>(v.size()) != dim)
     throw StoreError("enroll '" + name + "': vector of length " + std::to_string(v.size()) + ", the store holds " +
@@ -165,7 +240,7 @@ void PrototypeStore::save(const std::string& path) const {
     j["instances"].push_back(std::move(e));
   }
   const std::filesystem::path target(path);
-  if (target.has_parent_path()) std::filesystem::create_directories(target.parent_path());
+  make_parent_folder(target);
   try {
     util::write_file_atomic(target, j.dump(1) + "\n");
   } catch (const std::exception& e) {
@@ -174,11 +249,10 @@ void PrototypeStore::save(const std::string& path) const {
 }
 
 PrototypeStore PrototypeStore::load(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw StoreError(path + ": cannot open the prototype store");
+  const std::string text = read_store_text(path);
   json j;
   try {
-    j = json::parse(in);
+    j = json::parse(text);
   } catch (const std::exception& e) {
     throw StoreError(path + ": not valid JSON: " + e.what());
   }
@@ -189,17 +263,25 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
     s.model_sha256 = j.at("model_sha256").get<std::string>();
     s.features = j.at("features").get<std::string>();
     s.pool = j.at("pool").get<std::string>();
-    s.dim = j.at("dim").get<int64_t>();
-    if (s.dim < 0) fail("negative dim");
+    const json& list = j.at("instances");
+    if (!list.is_array()) fail("instances: expected an array, got " + std::string(list.type_name()));
+    if (list.size() > static_cast<size_t>(kMaxFine))
+      fail(std::to_string(list.size()) + " instances, at most " + std::to_string(kMaxFine) + " are allowed");
+    std::string why;
+    const std::optional<int64_t> dim = bounded_integer(j, "dim", "dim", list.empty() ? 0 : 1, kMaxDim, &why);
+    if (!dim) fail(why);
+    s.dim = *dim;
     std::set<std::string> names;
     std::set<int> fines;
-    for (const json& e : j.at("instances")) {
+    for (size_t index = 0; index < list.size(); ++index) {
+      const json& e = list[index];
+      const std::string at = "instances[" + std::to_string(index) + "]";
       StoreInstance i;
-      i.name = e.at("name").get<std::string>();
-      const std::string who = "instance '" + i.name + "'";
-      if (i.name.empty()) fail("an instance has an empty name");
+      if (!e.is_object() || !e.contains("name") || !e["name"].is_string()) fail(at + ": no name string");
+      i.name = e["name"].get<std::string>();
+      if (const std::string bad = name_error(i.name); !bad.empty()) fail(at + ": " + bad);
+      const std::string who = "instance '" + i.name + "' (" + at + ")";
       if (!names.insert(i.name).second) fail(who + " appears twice");
-      std::string why;
       auto integer = [&](const char* key, const std::string& what, int64_t lo, int64_t hi) {
         const std::optional<int64_t> v = bounded_integer(e, key, what, lo, hi, &why);
         if (!v) fail(who + ": " + why);
@@ -211,11 +293,10 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
       i.coarse_name = e.value("coarse_name", "");
       i.enrolled = e.value("enrolled", "");
       i.updated = e.value("updated", "");
-      i.mean = e.at("mean").get<std::vector<float>>();
       if (!fines.insert(i.fine).second) fail(who + ": fine id " + std::to_string(i.fine) + " repeated");
-      if (static_cast<int64_t>(i.mean.size()) != s.dim)
-        fail(who + ": vector of length " + std::to_string(i.mean.size()) + ", dim is " + std::to_string(s.dim));
-      if (!all_finite(i.mean)) fail(who + ": non-finite values");
+      std::optional<std::vector<float>> mean = read_mean(e, s.dim, &why);
+      if (!mean) fail(who + ": " + why);
+      i.mean = std::move(*mean);
       s.instances.push_back(std::move(i));
     }
   } catch (const StoreError&) {
@@ -228,9 +309,11 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
 
 StoreLock::StoreLock(const std::string& store_path) {
   const std::filesystem::path lock_path(store_path + ".lock");
-  if (lock_path.has_parent_path()) std::filesystem::create_directories(lock_path.parent_path());
+  make_parent_folder(lock_path);
+  // Creating the lock file is the first write of an update: a full or
+  // read-only disk is reported here, worded like every failed write.
   fd_ = ::open(lock_path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd_ < 0) throw StoreError("cannot open the store lock " + lock_path.string() + ": " + std::strerror(errno));
+  if (fd_ < 0) throw StoreError(util::write_error_message(lock_path, errno));
   int rc;
   do rc = ::flock(fd_, LOCK_EX);
   while (rc != 0 && errno == EINTR);
@@ -245,6 +328,7 @@ StoreLock::~StoreLock() { ::close(fd_); }  // closing the only descriptor releas
 
 PrototypeStore update_store(const std::string& path, const std::function<void(PrototypeStore&)>& update) {
   const StoreLock lock(path);
+  util::remove_stale_temp_files_of(path);  // a killed enroll's half-written store (issue 15 item 4)
   PrototypeStore s = std::filesystem::exists(path) ? PrototypeStore::load(path) : PrototypeStore{};
   try {
     update(s);

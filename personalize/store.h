@@ -25,7 +25,11 @@
 // lock: the rename is atomic.
 //
 // Bounds (checked by load() and enroll(), so no arithmetic on them overflows):
-// fine ids in [0, kMaxFine), counts in [1, kMaxCount], coarse ids in int range.
+// fine ids in [0, kMaxFine), counts in [1, kMaxCount], coarse ids in int range;
+// and by load() alone: the file at most kMaxStoreBytes, at most kMaxFine
+// instances, dim in [1, kMaxDim] (0 only without instances), names of at
+// most kMaxNameBytes bytes without control characters (enroll and rename
+// refuse such names too, so that no store is saved that cannot be loaded).
 #pragma once
 
 #include <cstdint>
@@ -63,6 +67,12 @@ class PrototypeStore {
   // fit their integer types.
   static constexpr int kMaxFine = 1 << 20;
   static constexpr int64_t kMaxCount = int64_t{1} << 40;
+  // Bounds load() checks before anything is sized by the file (issue 15):
+  // the file itself, the vector length, an instance name (which is printed
+  // in logs and drawn on images, so it holds no control characters either).
+  static constexpr uint64_t kMaxStoreBytes = uint64_t{256} << 20;
+  static constexpr int64_t kMaxDim = 65536;
+  static constexpr size_t kMaxNameBytes = 256;
   std::string model_sha256;  // of the model file the vectors came from
   std::string features = "auxft";
   std::string pool = "mean";

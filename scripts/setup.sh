@@ -14,6 +14,11 @@ PACKAGES=(
   libopencv-dev libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
   python3 python3-numpy python3-torch libtcmalloc-minimal4
   libopenmpi-dev openmpi-bin
+  libcpp-httplib-dev  # issue 16: auxft serve (serve/, cpp-httplib)
+  chromium chromium-driver  # issue 16: the browser test (ctest serve.browser, tests/serve/browser_test.py)
+  libssl-dev  # sha256 (util/sha256.cpp, OpenSSL libcrypto)
+  clang-14 libclang-rt-14-dev libomp-14-dev  # issue 15 fuzzing (fuzz/, scripts/fuzz.sh: libFuzzer, clang's OpenMP)
+  strace  # issue 15 item 4: CommitSync.RealSystemCallsAreFsyncRenameFsyncInThatOrder (skipped without it)
 )
 
 if [ "${AUXFT_SKIP_APT:-0}" != 1 ]; then

@@ -37,7 +37,7 @@ endif()
 gtest_discover_tests(core_tests PROPERTIES LABELS core ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
 
 # Tests of the other libraries live in tests/<lib>/ with their own CMakeLists.
-foreach(dir util nn data datasets oracle train export personalize apps)
+foreach(dir util nn data datasets oracle train export personalize serve apps)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

@@ -67,7 +67,7 @@ class LoaderSource : public BatchSource {
 
 std::unique_ptr<BatchSource> make_batch_source(const TrainOptions& opt, const std::string& split, bool training,
                                                Shard shard) {
-  const data::DataYaml yaml = data::DataYaml::load(opt.data);
+  const data::DataYaml yaml = data::DataYaml::load(opt.data, {.allow_outside_root = opt.allow_outside_root});
   data::ScanOptions so;
   so.prefix = split;
   auto ds = std::make_shared<data::YoloDataset>(data::YoloDataset::from_yaml(yaml, split, so));

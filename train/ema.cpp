@@ -110,10 +110,11 @@ void ModelEma::update(const NamedTensors& live) {
 }
 
 std::unique_ptr<Ema> make_ema(const std::string& kind, const NamedTensors& live, const EmaScope& scope) {
-  if (kind == "blend")
-    return std::make_unique<BlendEma>(live, 0.6, 10,
-                                      scope.blend_all ? std::vector<std::string>{} : BlendEma::pretraining_free(),
-                                      scope.fixed);
+  if (kind == "blend") {
+    std::vector<std::string> free = scope.blend_all ? std::vector<std::string>{} : BlendEma::pretraining_free();
+    if (!scope.blend_bn_statistics) free.insert(free.end(), {".running_mean", ".running_var"});
+    return std::make_unique<BlendEma>(live, 0.6, 10, free, scope.fixed);
+  }
   if (kind == "model") return std::make_unique<ModelEma>(live, 0.9999, 2000.0, scope.fixed);
   if (kind == "none") return std::make_unique<NoEma>();
   throw std::invalid_argument("ema: unknown kind '" + kind + "' (expected blend, model or none)");

@@ -129,6 +129,14 @@ class NoEma : public Ema {
 struct EmaScope {
   std::set<std::string> fixed;  // the tensors the run never changes (see above)
   bool blend_all = false;       // BlendEma: no free tensors (the reference's fine-tune blends cv3 too)
+  // BlendEma: average BN running_mean/running_var too, as the reference does
+  // (--ema-blend-bn). Off by default: the statistics are then copied from the
+  // live model at each blend, like the free tensors. Averaging them makes the
+  // running statistics converge ~3.4x slower (per 10 steps the old statistics
+  // keep 0.6 + 0.4 * 0.97^10 = 0.90 of their weight instead of 0.74) and lag
+  // the weights they describe; from scratch that leaves eval mode unusable
+  // long after training mode has learned (docs/train.md, "EMA modes").
+  bool blend_bn_statistics = false;
 };
 
 // kind: "blend" | "model" | "none" (the --ema choices); the defaults above.

@@ -102,8 +102,9 @@ void plot_labels(const std::string& path, const std::vector<data::Box>& boxes, c
   plotting::save_image(path, img);
 }
 
-void plot_split_labels(const std::string& path, const std::string& data_yaml, const std::string& split) {
-  const data::DataYaml yaml = data::DataYaml::load(data_yaml);
+void plot_split_labels(const std::string& path, const std::string& data_yaml, const std::string& split,
+                       const data::DataYamlOptions& yaml_opt) {
+  const data::DataYaml yaml = data::DataYaml::load(data_yaml, yaml_opt);
   data::ScanOptions so;
   so.quiet = true;
   const data::YoloDataset ds = data::YoloDataset::from_yaml(yaml, split, so);

@@ -8,14 +8,16 @@
 #include <vector>
 
 #include "data/labels.h"
+#include "data/yolo_dataset.h"
 
 namespace auxft::train {
 
 void plot_labels(const std::string& path, const std::vector<data::Box>& boxes, const std::vector<std::string>& names);
 
 // labels.jpg of a data.yaml's split (scanned quietly again: the trainer's
-// loader does not keep the labels).
-void plot_split_labels(const std::string& path, const std::string& data_yaml, const std::string& split);
+// loader does not keep the labels), the yaml read with the trainer's options.
+void plot_split_labels(const std::string& path, const std::string& data_yaml, const std::string& split,
+                       const data::DataYamlOptions& yaml_opt = {});
 
 // Counts of (a, b) pairs in [0, 1]^2 on a bins x bins grid (row = b, column = a;
 // values outside are clamped into the edge bins).

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <optional>
 #include <stdexcept>
 
 #include "core/autograd/grad_mode.h"
@@ -14,6 +15,7 @@
 #include "dist/process_group.h"
 #include "core/ops/ops.h"
 #include "util/progress.h"
+#include "util/run_lock.h"
 #include "data/yolo_dataset.h"
 #include "nn/safetensors.h"
 #include "nn/translator.h"
@@ -115,6 +117,7 @@ class Run {
   double backward_s_ = 0;                     // data-parallel: time in backward, for the summary
   fs::path dir_;
   bool made_dir_ = false;  // dir_ did not exist before this run
+  std::optional<util::RunLock> lock_;  // dir_/.auxft.lock, held by rank 0 while the run writes (issue 15)
   data::DataYaml yaml_;
   TrainingModel model_;
   TrainOnly train_only_ = TrainOnly::all;

@@ -10,6 +10,7 @@
 #include "train/plot_labels.h"
 #include "train/run.h"
 #include "train/validator.h"
+#include "util/run_dir.h"
 
 namespace auxft::train {
 
@@ -283,14 +284,16 @@ TrainResult Run::go() {
   if (opt_.resume) opt_ = resume_options(opt_);
   check_options(opt_);
   check_train_only(opt_);
-  yaml_ = data::DataYaml::load(opt_.data);
+  yaml_ = data::DataYaml::load(opt_.data, {.allow_outside_root = opt_.allow_outside_root});
   if (yaml_.names.empty()) throw std::runtime_error(opt_.data + ": no class names");
   resolve_teacher_options(opt_);  // online or cached teacher; --oracle from the cache (train/teacher_policy.h)
   check_global_batch(opt_.batch, world_.size());
   resolve_run_dir();
   if (world_.is_main()) {
     made_dir_ = !fs::exists(dir_);
-    fs::create_directories(dir_ / "weights");
+    util::create_output_folder(dir_);  // a full or read-only disk: "<errno text> writing <dir>"
+    util::create_output_folder(dir_ / "weights");
+    lock_.emplace(util::RunLock::acquire(dir_, "run dir"));  // a second train of this run dir is refused here
     remove_stale_temp_files();
   }
   build_model();
@@ -306,7 +309,9 @@ TrainResult Run::go() {
   params_ = all_params(*optim_);
   opt_.warmup_iters = warmup_for_run(opt_, opt_.epochs * train_src_->batches_per_epoch(), world_.is_main());
   sched_ = WarmupCosine{opt_.warmup_iters, opt_.epochs * train_src_->batches_per_epoch(), 1e-6};
-  ema_ = make_ema(opt_.ema, model_.yolo->state_dict(), ema_scope(train_only_, model_));
+  EmaScope scope = ema_scope(train_only_, model_);
+  scope.blend_bn_statistics = opt_.ema_blend_bn;
+  ema_ = make_ema(opt_.ema, model_.yolo->state_dict(), scope);
   const bool main = world_.is_main();  // rank 0 alone validates and writes (results, plots, checkpoints)
   if (main && train_only_ != TrainOnly::all) std::fprintf(stderr, "%s\n", describe(train_only_, model_).c_str());
 
@@ -317,7 +322,7 @@ TrainResult Run::go() {
     csv.truncate_after_epoch(static_cast<double>(start_epoch_));
   } else if (main) {
     write_args_yaml((dir_ / "args.yaml").string(), opt_);
-    plot_split_labels((dir_ / "labels.jpg").string(), opt_.data, "train");
+    plot_split_labels((dir_ / "labels.jpg").string(), opt_.data, "train", {.allow_outside_root = opt_.allow_outside_root});
   }
   broadcast_state();  // data-parallel: rank 0's model, EMA, optimizer state and counters everywhere
   if (main) std::fprintf(stderr, "train: %s, %lld parameters; %lld train images, %lld batches/epoch; logging to %s\n",

@@ -2,6 +2,9 @@
 
 #include <stdexcept>
 #include <string>
+#include <system_error>
+
+#include "util/write_error.h"
 
 namespace auxft::util {
 
@@ -14,6 +17,12 @@ fs::path increment_run_dir(const fs::path& base, bool exist_ok) {
     if (!fs::exists(p)) return p;
   }
   throw std::runtime_error("run dir: no free name after " + base.string());
+}
+
+void create_output_folder(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);  // the throwing overload says "filesystem error: cannot create directories: ..."
+  if (ec) throw std::runtime_error(write_error_message(dir, ec.value()));
 }
 
 }  // namespace auxft::util

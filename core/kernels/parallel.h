@@ -8,8 +8,31 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <exception>
 
 namespace auxft {
+
+// An exception leaving an OpenMP region calls std::terminate (an abort the
+// user cannot act on, issue 15): each thread's part runs under run(), the
+// first exception is kept and rethrown on the calling thread after the region.
+class RegionException {
+ public:
+  template <typename G>
+  void run(G&& g) noexcept {
+    try {
+      g();
+    } catch (...) {
+#pragma omp critical(auxft_region_exception)
+      if (!first_) first_ = std::current_exception();
+    }
+  }
+  void rethrow_if_any() const {
+    if (first_) std::rethrow_exception(first_);
+  }
+
+ private:
+  std::exception_ptr first_;
+};
 
 inline int num_threads() { return omp_get_max_threads(); }
 void set_num_threads(int n);  // n clamped to [1, util::kMaxThreads]; also bounds Eigen's GEMM threads
@@ -26,12 +49,14 @@ void parallel_for(int64_t n, int64_t cost_per_item, F&& f) {
     f(int64_t{0}, n);
     return;
   }
+  RegionException error;
 #pragma omp parallel num_threads(threads)
   {
     const int64_t t = omp_get_thread_num(), nt = omp_get_num_threads();
     const int64_t begin = n * t / nt, end = n * (t + 1) / nt;
-    if (begin < end) f(begin, end);
+    if (begin < end) error.run([&] { f(begin, end); });
   }
+  error.rethrow_if_any();
 }
 
 }  // namespace auxft
@@ -69,8 +94,10 @@ void parallel_items(int64_t n, int64_t cost_per_item, F&& f) {
     for (int64_t i = 0; i < n; ++i) f(i);
     return;
   }
+  RegionException error;
 #pragma omp parallel for schedule(dynamic, 1) num_threads(static_cast<int>(std::min<int64_t>(threads, n)))
-  for (int64_t i = 0; i < n; ++i) f(i);
+  for (int64_t i = 0; i < n; ++i) error.run([&] { f(i); });
+  error.rethrow_if_any();
 }
 
 }  // namespace auxft

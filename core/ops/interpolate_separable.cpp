@@ -179,8 +179,9 @@ template <typename T>
 void resample_forward(T* out, const T* x, int64_t planes, const AxisTable& rows_t,
                       const AxisTable& cols_t) {
   const Passes<T> ps(rows_t, cols_t);
-  const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
   parallel_for(planes, ps.cost(), [&](int64_t p0, int64_t p1) {
+    // Bound inside the lambda: clang < 16 cannot capture structured bindings.
+    const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
     // One scratch plane per thread block, reused for all of its planes.
     std::vector<T> tmp(ps.scratch());
     TransposeScratch<T> ts;
@@ -204,8 +205,9 @@ template <typename T>
 void resample_backward(T* dinp, const T* dout, int64_t planes, const AxisTable& rows_t,
                        const AxisTable& cols_t) {
   const Passes<T> ps(rows_t, cols_t);
-  const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
   parallel_for(planes, ps.cost(), [&](int64_t p0, int64_t p1) {
+    // Bound inside the lambda: clang < 16 cannot capture structured bindings.
+    const auto& [H, OH, W, OW, rows, cols, cfirst] = ps;
     std::vector<T> dtmp(ps.scratch());
     TransposeScratch<T> ts;
     for (int64_t p = p0; p < p1; ++p) {

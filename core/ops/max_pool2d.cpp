@@ -233,9 +233,10 @@ struct MaxPool2dNode : Node {
 Tensor max_pool2d(const Tensor& x_in, const Pool2dParams& p) {
   const char* op = "max_pool2d";
   if (!x_in.defined()) shape_error(op, "input must be defined");
-  const auto [KH, KW] = p.kernel;
-  const auto [SH, SW] = p.stride;
-  const auto [PH, PW] = p.padding;
+  // Not structured bindings: clang < 16 cannot capture those in desc below.
+  const auto KH = std::get<0>(p.kernel), KW = std::get<1>(p.kernel);
+  const auto SH = std::get<0>(p.stride), SW = std::get<1>(p.stride);
+  const auto PH = std::get<0>(p.padding), PW = std::get<1>(p.padding);
   // Built only on the error paths (this op runs thousands of times per step).
   auto desc = [&] {
     return "input " + shape_str(x_in.shape()) + ", kernel [" + std::to_string(KH) + ", " + std::to_string(KW) +

@@ -21,6 +21,7 @@
 #include "nn/yolo/yolov8_io.h"
 #include "tests/apps/cli_run.h"
 #include "tests/support/temp_dirs.h"
+#include "tests/support/tiny_models.h"
 
 namespace {
 
@@ -219,19 +220,7 @@ namespace {
 // (many boxes at conf 0.25), whose class 1 never scores, and whose boxes are
 // about 2 strides wide (DFL bin 1), most inside the image.
 fs::path write_scoring_weights(const fs::path& dir) {
-  const fs::path p = dir / "scoring.safetensors";
-  auxft::nn::YoloV8 m({'n', 2, 4, true});
-  auxft::nn::NamedTensors state = m.state_dict();
-  for (auto& [k, t] : state)
-    if (k.rfind("model.22.cv3.", 0) == 0 && k.find(".2.bias") != std::string::npos) {
-      t.fill_(0.0);
-      t.data<float>()[1] = -30.0f;
-    } else if (k.rfind("model.22.cv2.", 0) == 0 && k.find(".2.bias") != std::string::npos) {
-      t.fill_(0.0);
-      for (int side = 0; side < 4; ++side) t.data<float>()[side * 16 + 1] = 10.0f;
-    }
-  auxft::nn::write_safetensors(p.string(), state, auxft::nn::yolov8_metadata(m, {"cat", "dog"}));
-  return p;
+  return auxft::testing::write_tiny_detector(dir, "scoring.safetensors");
 }
 
 std::string file_bytes(const fs::path& p) {

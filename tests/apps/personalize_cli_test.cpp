@@ -20,6 +20,7 @@
 #include "nn/yolo/yolov8_io.h"
 #include "tests/apps/cli_run.h"
 #include "tests/support/temp_dirs.h"
+#include "tests/support/tiny_models.h"
 
 namespace {
 
@@ -29,23 +30,8 @@ using auxft::testing::run_cli;
 
 fs::path fresh_dir(const std::string& name) { return auxft::testing::fresh_process_temp_dir("auxft_pcli_" + name); }
 
-// yolov8n, classes "cat" (scores near 0.5 everywhere) and "dog" (never
-// scores), boxes about 2 strides wide: many cat detections at conf 0.25.
-fs::path write_model(const fs::path& dir) {
-  const fs::path p = dir / "model.safetensors";
-  auxft::nn::YoloV8 m({'n', 2, 4, true});
-  auxft::nn::NamedTensors state = m.state_dict();
-  for (auto& [k, t] : state)
-    if (k.rfind("model.22.cv3.", 0) == 0 && k.find(".2.bias") != std::string::npos) {
-      t.fill_(0.0);
-      t.data<float>()[1] = -30.0f;
-    } else if (k.rfind("model.22.cv2.", 0) == 0 && k.find(".2.bias") != std::string::npos) {
-      t.fill_(0.0);
-      for (int side = 0; side < 4; ++side) t.data<float>()[side * 16 + 1] = 10.0f;
-    }
-  auxft::nn::write_safetensors(p.string(), state, auxft::nn::yolov8_metadata(m, {"cat", "dog"}));
-  return p;
-}
+// The tiny yolov8n of tests/support/tiny_models.h (classes "cat", "dog").
+fs::path write_model(const fs::path& dir) { return auxft::testing::write_tiny_detector(dir); }
 
 cv::Mat picture(int shade = 0) {
   cv::Mat img(48, 64, CV_8UC3, cv::Scalar(40 + shade, 90, 160));

@@ -72,7 +72,7 @@ void expect_image(const fs::path& p) {
 TEST(ValCli, val_on_the_saved_weights_repeats_the_final_validation) {
   const fs::path dir = auxft::testing::process_temp_dir("auxft_cli_val");
   const fs::path yaml = make_data(dir / "data");
-  CliRun t = run_cli({"train", "--data", yaml.string(), "--no-distill", "--imgsz", "64", "--epochs", "2", "--batch", "2",
+  CliRun t = run_cli({"train", "--data", yaml.string(), "--no-distill", "--imgsz", "64", "--epochs", "30", "--batch", "2",
                       "--workers", "1", "--out", (dir / "run").string(), "--exist-ok"},
                      dir);
   ASSERT_EQ(t.code, 0) << t.output;
@@ -82,7 +82,12 @@ TEST(ValCli, val_on_the_saved_weights_repeats_the_final_validation) {
                         "P_curve.png", "R_curve.png", "val_batch0_labels.jpg", "val_batch0_pred.jpg"})
     expect_image(run / f);
   const auto trained = last_row(run / "results.csv");
-  ASSERT_EQ(trained.at("epoch"), 2.0);
+  ASSERT_EQ(trained.at("epoch"), 30.0);
+  // 150 steps learn these squares: the comparison below is of real scores.
+  // (With the reference's averaging of BN statistics, --ema-blend-bn, this
+  // run still scores 0 in eval mode: docs/train.md, "EMA modes".)
+  EXPECT_GT(trained.at("metrics/mAP50(B)"), 0.5);
+  EXPECT_GT(trained.at("metrics/precision(B)"), 0.1);
 
   CliRun v = run_cli({"val", "--model", (run / "weights" / "last.safetensors").string(), "--data", yaml.string(),
                       "--batch", "2", "--workers", "1", "--out", (dir / "val").string()},
@@ -99,10 +104,6 @@ TEST(ValCli, val_on_the_saved_weights_repeats_the_final_validation) {
   EXPECT_NEAR(all_value(json, "mAP50-95"), trained.at("metrics/mAP50-95(B)"), 1e-6) << json;
   EXPECT_EQ(all_value(json, "images"), 10);
   EXPECT_EQ(all_value(json, "instances"), 10);
-  // Note: a 2-epoch run at 64 px scores 0 here (its BN running statistics are
-  // far from the batch statistics it trained with), so these equalities check
-  // the plumbing (same images, labels, weights and thresholds); the scoring
-  // itself is one code path (train::Validator) for both.
   for (const char* f : {"metrics.csv", "confusion_matrix.png", "confusion_matrix_normalized.png", "PR_curve.png",
                         "F1_curve.png", "P_curve.png", "R_curve.png", "val_batch0_labels.jpg", "val_batch0_pred.jpg",
                         "val_batch2_pred.jpg"})

@@ -112,5 +112,77 @@ TEST(Labels, LabelPathSubstitutesTheLastImagesFolder) {
   EXPECT_EQ(label_path_for("images/d.jpg").string(), "labels/d.txt");
 }
 
+// Issue 15 item 1: bounds on a label file, each naming file:line and the limit.
+std::string label_error(const fs::path& path, const LabelOptions& opt) {
+  LabelStats st;
+  try {
+    read_label_file(path.string(), opt, st);
+  } catch (const DataError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(LabelBounds, LineOverTheLimitIsRefusedEvenWhenLenient) {
+  const auto dir = fresh_dir();
+  LabelOptions opt;
+  opt.max_line_bytes = 32;
+  opt.lenient = true;
+  write_text(dir / "long.txt", "0 0.5 0.5 0.1 0.1\n0 " + std::string(40, '5') + "\n");
+  const std::string msg = label_error(dir / "long.txt", opt);
+  EXPECT_NE(msg.find((dir / "long.txt").string() + ":2: line longer than 32 bytes (limit max_line_bytes)"),
+            std::string::npos)
+      << msg;
+  // Exactly at the limit is a normal (here: malformed, skipped) line.
+  write_text(dir / "ok.txt", "0 0.5 0.5 0.1 0.1\n" + std::string(32, 'x') + "\n");
+  EXPECT_EQ(label_error(dir / "ok.txt", opt), "");
+}
+
+TEST(LabelBounds, NewlineFreeHugeFileStopsAtTheLimit) {
+  const auto dir = fresh_dir();
+  write_text(dir / "huge.txt", std::string(8 << 20, '0'));  // 8 MiB, default limit 1 MiB
+  const std::string msg = label_error(dir / "huge.txt", {});
+  EXPECT_NE(msg.find("huge.txt:1: line longer than 1048576 bytes"), std::string::npos) << msg;
+}
+
+TEST(LabelBounds, MoreRowsThanTheLimitCountingMalformedOnes) {
+  const auto dir = fresh_dir();
+  LabelOptions opt;
+  opt.max_rows = 3;
+  opt.lenient = true;
+  opt.max_warnings = 0;
+  // Blank lines are not rows; the bad row on line 4 is one.
+  write_text(dir / "rows.txt", "0 0.1 0.1 0.1 0.1\n\n0 0.2 0.2 0.1 0.1\nbad\n0 0.3 0.3 0.1 0.1\n");
+  const std::string msg = label_error(dir / "rows.txt", opt);
+  EXPECT_NE(msg.find("rows.txt:5: more than 3 rows (limit max_rows)"), std::string::npos) << msg;
+  opt.max_rows = 4;
+  EXPECT_EQ(label_error(dir / "rows.txt", opt), "");
+}
+
+TEST(LabelBounds, HugeClassIdIsRefusedWithoutNumClasses) {
+  Box b;
+  ASSERT_TRUE(parse_label_line("1048576 0.5 0.5 0.1 0.1", -1, b));
+  EXPECT_EQ(b.cls, 1048576);
+  try {
+    parse_label_line("1e300 0.5 0.5 0.1 0.1", -1, b);
+    FAIL() << "no error";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("class id 1e300 > 1048576 (limit on class ids)"), std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(parse_label_line("inf 0.5 0.5 0.1 0.1", -1, b), DataError);
+  EXPECT_THROW(parse_label_line("0 0.5 0.5 0.1 -inf", -1, b), DataError);
+}
+
+TEST(LabelBounds, ControlBytesInABadTokenAreEscapedInTheMessage) {
+  Box b;
+  try {
+    parse_label_line("\x1b[2J 0.5 0.5 0.1 0.1", -1, b);
+    FAIL() << "no error";
+  } catch (const DataError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad class id '\\x1b[2J'"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace auxft::data

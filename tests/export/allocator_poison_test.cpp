@@ -18,6 +18,9 @@
 #if defined(__SANITIZE_ADDRESS__)
 #define AUXFT_TEST_ASAN 1
 #endif
+#ifdef AUXFT_TEST_ASAN
+#include <sanitizer/common_interface_defs.h>
+#endif
 
 namespace auxft {
 namespace {
@@ -33,6 +36,15 @@ float read_float(const float* p) {
   return v;
 }
 
+// The death tests match ASan's report on stderr: send it there even where ASAN_OPTIONS
+// names a log_path (scripts/test_sanitize.sh), so an expected death leaves no report file.
+float read_float_expecting_report(const float* p) {
+#ifdef AUXFT_TEST_ASAN
+  __sanitizer_set_report_fd(reinterpret_cast<void*>(2));
+#endif
+  return read_float(p);
+}
+
 TEST(AllocatorPoison, ReadPastACachedTensorIsCaught) {
   if (!kAsan) GTEST_SKIP() << "not an AddressSanitizer build";
   GTEST_FLAG_SET(death_test_style, "threadsafe");
@@ -42,8 +54,8 @@ TEST(AllocatorPoison, ReadPastACachedTensorIsCaught) {
   ASSERT_GT(allocator_stats().cache_hits, hits) << "the tensor should come from the cache";
   const float* p = one.data<float>();
   EXPECT_EQ(read_float(p), 2.0f);
-  EXPECT_DEATH(read_float(p + 1), "use-after-poison");
-  EXPECT_DEATH(read_float(p + 100), "use-after-poison");
+  EXPECT_DEATH(read_float_expecting_report(p + 1), "use-after-poison");
+  EXPECT_DEATH(read_float_expecting_report(p + 100), "use-after-poison");
 }
 
 TEST(AllocatorPoison, ReadOfABlockBackInTheCacheIsCaught) {
@@ -55,7 +67,7 @@ TEST(AllocatorPoison, ReadOfABlockBackInTheCacheIsCaught) {
     dangling = t.data<float>();
     EXPECT_EQ(read_float(dangling), 1.0f);
   }
-  EXPECT_DEATH(read_float(dangling), "use-after-poison");
+  EXPECT_DEATH(read_float_expecting_report(dangling), "use-after-poison");
 }
 
 TEST(AllocatorPoison, ReleasedAndReusedBlocksAreUsableAgain) {

@@ -122,6 +122,9 @@ TEST(PredictSource, CropsAsUltralyticsSaveOneBox) {
   EXPECT_EQ(save_crop(d, "my/mug", "a", img, {10, 10, 30, 20, 0.9f, 0}), d / "crops" / "my_mug" / "a.jpg");
   EXPECT_EQ(save_crop(d, "my/mug", "a", img, {10, 10, 30, 20, 0.9f, 0}), d / "crops" / "my_mug" / "a2.jpg");
   EXPECT_EQ(cv::imread((d / "crops" / "my_mug" / "a2.jpg").string()).size(), cv::Size(31, 21));
+  // Issue 15: a hostile class name cannot leave crops/ or hide its folder.
+  EXPECT_EQ(save_crop(d, "..", "a", img, {10, 10, 30, 20, 0.9f, 0}), d / "crops" / "_.." / "a.jpg");
+  EXPECT_EQ(save_crop(d, "x\x1b[2J", "a", img, {10, 10, 30, 20, 0.9f, 0}), d / "crops" / "x_[2J" / "a.jpg");
 }
 
 }  // namespace

@@ -12,7 +12,7 @@
 
 #include "core/ops/ops.h"
 #include "core/random.h"
-#include "oracle/float16.h"
+#include "core/float16.h"
 #include "oracle/oracle_cache.h"
 #include "data/transforms.h"
 #include "oracle_cache_fixture.h"
@@ -57,14 +57,14 @@ TEST(OracleCache, ReadBackEqualsComputedFeaturesInFloat16) {
     const float* g = got.data<float>();
     for (int64_t i = 0; i < got.numel(); ++i) {
       // Exactly the float16 rounding of the recomputed value, hence within 2^-11 relative.
-      ASSERT_EQ(g[i], half_to_float(float_to_half(r[i]))) << im.key << " element " << i;
+      ASSERT_EQ(g[i], core::half_to_float(core::float_to_half(r[i]))) << im.key << " element " << i;
       if (std::abs(r[i]) > 6.2e-5f) max_rel = std::max(max_rel, std::abs(double(g[i]) - r[i]) / std::abs(r[i]));
     }
     // Flip: the mirrored map, equal to the loader's own target flip.
     const Tensor flipped = cache.get(im.path, true);
     EXPECT_EQ(flipped.to_vector(), hflip_target(got).to_vector());
     EXPECT_EQ(got.at({5, 2, 0}), flipped.at({5, 2, 3}));
-    EXPECT_EQ(half_to_float(cache.raw(im.path)[16 * 7 + 5]), got.at({7, 1, 1}));
+    EXPECT_EQ(core::half_to_float(cache.raw(im.path)[16 * 7 + 5]), got.at({7, 1, 1}));
   }
   std::printf("  max relative float16 rounding error %.3e (bound 4.883e-04)\n", max_rel);
   EXPECT_LE(max_rel, 1.0 / 2048);
@@ -288,33 +288,33 @@ TEST(ShapeErrors, hflip_target) {
 }
 
 TEST(Float16, KnownValuesAndRoundTrip) {
-  EXPECT_EQ(float_to_half(1.0f), 0x3C00);
-  EXPECT_EQ(float_to_half(-2.0f), 0xC000);
-  EXPECT_EQ(float_to_half(65504.0f), 0x7BFF);
-  EXPECT_EQ(float_to_half(65519.0f), 0x7BFF);
-  EXPECT_EQ(float_to_half(65520.0f), 0x7C00);                   // ties to even: inf
-  EXPECT_EQ(float_to_half(1.0f + 1.0f / 2048), 0x3C00);        // tie, to even
-  EXPECT_EQ(float_to_half(1.0f + 3.0f / 2048), 0x3C02);        // tie, to even (up)
-  EXPECT_EQ(float_to_half(std::ldexp(1.0f, -24)), 0x0001);     // smallest subnormal
-  EXPECT_EQ(float_to_half(std::ldexp(1.0f, -25)), 0x0000);     // tie, to even (0)
-  EXPECT_EQ(float_to_half(std::ldexp(3.0f, -26)), 0x0001);
-  EXPECT_EQ(float_to_half(-0.0f), 0x8000);
-  EXPECT_EQ(float_to_half(std::nanf("")) & 0x7C00, 0x7C00);
-  EXPECT_NE(float_to_half(std::nanf("")) & 0x03FF, 0);
+  EXPECT_EQ(core::float_to_half(1.0f), 0x3C00);
+  EXPECT_EQ(core::float_to_half(-2.0f), 0xC000);
+  EXPECT_EQ(core::float_to_half(65504.0f), 0x7BFF);
+  EXPECT_EQ(core::float_to_half(65519.0f), 0x7BFF);
+  EXPECT_EQ(core::float_to_half(65520.0f), 0x7C00);                   // ties to even: inf
+  EXPECT_EQ(core::float_to_half(1.0f + 1.0f / 2048), 0x3C00);        // tie, to even
+  EXPECT_EQ(core::float_to_half(1.0f + 3.0f / 2048), 0x3C02);        // tie, to even (up)
+  EXPECT_EQ(core::float_to_half(std::ldexp(1.0f, -24)), 0x0001);     // smallest subnormal
+  EXPECT_EQ(core::float_to_half(std::ldexp(1.0f, -25)), 0x0000);     // tie, to even (0)
+  EXPECT_EQ(core::float_to_half(std::ldexp(3.0f, -26)), 0x0001);
+  EXPECT_EQ(core::float_to_half(-0.0f), 0x8000);
+  EXPECT_EQ(core::float_to_half(std::nanf("")) & 0x7C00, 0x7C00);
+  EXPECT_NE(core::float_to_half(std::nanf("")) & 0x03FF, 0);
   for (uint32_t h = 0; h < 65536; ++h) {
     if ((h & 0x7C00) == 0x7C00 && (h & 0x03FF)) continue;  // NaNs
-    ASSERT_EQ(float_to_half(half_to_float(static_cast<uint16_t>(h))), h) << h;
+    ASSERT_EQ(core::float_to_half(core::half_to_float(static_cast<uint16_t>(h))), h) << h;
   }
   // Against round-to-nearest-even done in double: the nearer of the two
   // neighbouring halves (ties: even mantissa).
   Generator g(5);
   for (int i = 0; i < 200000; ++i) {
     const float x = static_cast<float>(std::ldexp(g.uniform(-1, 1), static_cast<int>(g.randint(40)) - 26));
-    const uint16_t h = float_to_half(x);
-    const double v = half_to_float(h);
+    const uint16_t h = core::float_to_half(x);
+    const double v = core::half_to_float(h);
     const uint16_t up = static_cast<uint16_t>(h + 1), down = static_cast<uint16_t>((h & 0x7FFF) ? h - 1 : h ^ 0x8000);
-    EXPECT_LE(std::abs(v - x), std::abs(double(half_to_float(up)) - x) + 0.0) << x;
-    EXPECT_LE(std::abs(v - x), std::abs(double(half_to_float(down)) - x) + 0.0) << x;
+    EXPECT_LE(std::abs(v - x), std::abs(double(core::half_to_float(up)) - x) + 0.0) << x;
+    EXPECT_LE(std::abs(v - x), std::abs(double(core::half_to_float(down)) - x) + 0.0) << x;
   }
 }
 

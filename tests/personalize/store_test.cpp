@@ -222,6 +222,94 @@ TEST(Store, FineIdsOutOfRangeAreRefused) {
   EXPECT_EQ(built.instances.size(), 1u);
 }
 
+// A store of `dim` and the given instances (JSON objects, joined).
+std::string store_with(const std::string& dim, const std::string& instances) {
+  return R"({"format": "auxft-prototypes-1", "model_sha256": "", "features": "auxft", "pool": "mean", "dim": )" + dim +
+         R"(, "instances": [)" + instances + "]}";
+}
+std::string instance(const std::string& name_json, int fine, const std::string& mean = "[1, 2]") {
+  return R"({"name": )" + name_json + R"(, "fine": )" + std::to_string(fine) + R"(, "coarse": 1, "count": 1, "mean": )" +
+         mean + "}";
+}
+
+// Issue 15: every size the store file sets is bounded, and the error names
+// the file, the instance's index and the bad value.
+TEST(Store, LoadBoundsDimNamesAndVectors) {
+  const std::string p = temp_path("bounds.json");
+  const std::string a = instance(R"("a")", 0);
+  struct Bad {
+    std::string text;
+    std::vector<std::string> parts;
+  };
+  const std::vector<Bad> cases = {
+      {store_with("70000", a), {"dim 70000 is not in [1, 65536]"}},
+      {store_with("0", a), {"dim 0 is not in [1, 65536]"}},
+      {store_with("-3", ""), {"dim -3 is not in [0, 65536]"}},
+      {store_with("2.5", a), {"dim 2.5 is not an integer"}},
+      {store_with("2", a + ", " + instance(R"("b")", 1, "[1, 2, 3]")), {"instance 'b' (instances[1]): vector of length 3, dim is 2"}},
+      {store_with("2", instance(R"("b")", 1, "[1, 1e300]")), {"instance 'b' (instances[0]): non-finite values (mean[1] 1e+300)"}},
+      {store_with("2", instance(R"("b")", 1, R"([1, "2"])")), {"instances[0]", "mean[1] \"2\""}},
+      {store_with("2", instance(R"("b")", 1, "{}")), {"instances[0]", "vector of length object"}},
+      {store_with("2", a + ", " + instance(R"("evil\u001b[31m")", 1)),
+       {"instances[1]: instance name 'evil\\x1b[31m' holds the control character 0x1b"}},
+      {store_with("2", instance(R"("tab\there")", 0)), {"instances[0]", "control character 0x09"}},
+      {store_with("2", instance("\"" + std::string(257, 'n') + "\"", 0)),
+       {"instances[0]: instance name of 257 bytes, at most 256 are allowed"}},
+      {store_with("2", instance("17", 0)), {"instances[0]: no name string"}},
+      {store_with("2", a + ", " + instance(R"("a")", 1)), {"instance 'a' (instances[1]) appears twice"}},
+      {R"({"format": "auxft-prototypes-1", "model_sha256": "", "features": "auxft", "pool": "mean", "dim": 2, "instances": 5})",
+       {"instances: expected an array, got number"}},
+  };
+  for (const Bad& bad : cases) {
+    SCOPED_TRACE(bad.text.substr(0, 200));
+    write(p, bad.text);
+    std::vector<std::string> parts = bad.parts;
+    parts.push_back(p + ": ");
+    expect_store_error([&] { PrototypeStore::load(p); }, parts);
+  }
+  // At the bounds it loads: a 256-byte name, dim 65536, an empty store of dim 0.
+  std::string wide = "[";
+  for (int d = 0; d < PrototypeStore::kMaxDim; ++d) wide += d ? ", 0.5" : "0.5";
+  write(p, store_with("65536", instance("\"" + std::string(256, 'n') + "\"", 0, wide + "]")));
+  const PrototypeStore ok = PrototypeStore::load(p);
+  EXPECT_EQ(ok.instances.at(0).name.size(), 256u);
+  EXPECT_EQ(ok.instances.at(0).mean.size(), 65536u);
+  write(p, store_with("0", ""));
+  EXPECT_EQ(PrototypeStore::load(p).dim, 0);
+}
+
+TEST(Store, LoadRefusesTooManyInstancesAndTooLargeFiles) {
+  const std::string p = temp_path("many.json");
+  // kMaxFine + 1 instances: refused by the count, before any is looked at
+  // (so they need not be valid objects; 2 MB of JSON).
+  std::string list = "0";
+  for (int i = 0; i < PrototypeStore::kMaxFine; ++i) list += ",0";
+  write(p, store_with("1", list));
+  expect_store_error([&] { PrototypeStore::load(p); }, {p + ": 1048577 instances, at most 1048576 are allowed"});
+  // Larger than 256 MiB: refused from its size, before it is read or parsed.
+  std::filesystem::resize_file(p, PrototypeStore::kMaxStoreBytes + 1);
+  expect_store_error([&] { PrototypeStore::load(p); },
+                     {p + ": 268435457 bytes, larger than the limit of a prototype store (268435456 bytes)"});
+  std::filesystem::remove(p);
+  std::filesystem::create_directories(p);
+  expect_store_error([&] { PrototypeStore::load(p); }, {p + ": not a regular file"});
+  std::filesystem::remove(p);
+}
+
+TEST(Store, EnrollAndRenameRefuseNamesTheLoaderWouldRefuse) {
+  PrototypeStore s;
+  expect_store_error([&] { s.enroll("bad\nname", 1, "", {1, 2}); }, {"enroll: instance name 'bad\\x0aname'", "0x0a"});
+  expect_store_error([&] { s.enroll(std::string(300, 'x'), 1, "", {1, 2}); }, {"instance name of 300 bytes"});
+  expect_store_error([&] { s.enroll("wide", 1, "", std::vector<float>(65537, 1.0f)); },
+                     {"enroll 'wide': vector of length 65537, at most 65536"});
+  EXPECT_TRUE(s.instances.empty());
+  EXPECT_EQ(s.dim, 0);
+  s.enroll("ok", 1, "", {1, 2});
+  expect_store_error([&] { s.rename("ok", "bell\a"); }, {"rename 'ok': instance name 'bell\\x07'"});
+  expect_store_error([&] { s.rename("ok", ""); }, {"rename 'ok': empty instance name"});
+  EXPECT_EQ(s.instances.at(0).name, "ok");
+}
+
 TEST(Store, UpdateStoreCreatesTheStoreAndWritesNothingWhenTheUpdateThrows) {
   const std::string p = temp_path("update/new.json");
   std::filesystem::remove_all(std::filesystem::path(p).parent_path());

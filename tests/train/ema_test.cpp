@@ -54,6 +54,28 @@ TEST(EmaKinds, NoEmaLeavesTheModelAlone) {
   EXPECT_EQ(none->updates(), 0);
 }
 
+// make_ema("blend"): BN running statistics follow the live model (copied at
+// each blend) unless EmaScope::blend_bn_statistics (--ema-blend-bn, the
+// reference), which averages them like the weights.
+TEST(EmaValues, BlendCopiesBnRunningStatisticsUnlessAskedToBlendThem) {
+  for (bool blend_bn : {false, true}) {
+    NamedTensors live = {{"model.0.conv.weight", Tensor::from_vector({1.0}, {1}, DType::f64)},
+                         {"model.0.bn.running_mean", Tensor::from_vector({0.0}, {1}, DType::f64)},
+                         {"model.0.bn.running_var", Tensor::from_vector({1.0}, {1}, DType::f64)}};
+    EmaScope scope;
+    scope.blend_bn_statistics = blend_bn;
+    auto ema = make_ema("blend", live, scope);
+    live[0].second.fill_(2.0);
+    live[1].second.fill_(5.0);
+    live[2].second.fill_(3.0);
+    ema->update(live, 10);
+    EXPECT_DOUBLE_EQ(live[0].second.to_vector()[0], 0.6 * 1.0 + 0.4 * 2.0) << blend_bn;  // weights always blend
+    EXPECT_DOUBLE_EQ(live[1].second.to_vector()[0], blend_bn ? 0.4 * 5.0 : 5.0) << blend_bn;
+    EXPECT_DOUBLE_EQ(live[2].second.to_vector()[0], blend_bn ? 0.6 * 1.0 + 0.4 * 3.0 : 3.0) << blend_bn;
+    EXPECT_DOUBLE_EQ(ema->shadow()[1].second.to_vector()[0], live[1].second.to_vector()[0]);
+  }
+}
+
 TEST(EmaValues, BlendEveryTenStepsByHand) {
   NamedTensors live = two_tensors(1.0, 0);
   BlendEma ema(live);  // keep 0.6, every 10

@@ -21,7 +21,7 @@ TEST(TrainOptionsTable, DefaultArgsYamlIsUltralyticsOrdered) {
             "save_dir: \"\"\npatience: 100\nsave_period: -1\nproject: runs/detect\nname: train\n"  // issue 14
             "oracle: builtin\noracle_weights: \"\"\noracle_online: false\nmosaic: 1\n"
             "val_multi_label: false\ndrop_last: true\ntrain_only: all\n"
-            "ddp_bucket_mb: 4\nbn_eval: false\n");  // issue 13
+            "ddp_bucket_mb: 4\nbn_eval: false\nallow_outside_root: false\nema_blend_bn: false\n");  // issue 13
 }
 
 TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
@@ -34,9 +34,9 @@ TEST(TrainOptionsTable, NamesAndKeysAreUnique) {
       EXPECT_TRUE(order.insert(info.yaml_order).second) << info.yaml;
     }
   }
-  EXPECT_EQ(cli.size(), 40u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
-  EXPECT_EQ(yaml.size(), 38u);  //   no-drop-last, train-only; + issue 13: ddp-bucket-mb, bn-eval; + issue 14:
-                                //   patience, save-period, project, name
+  EXPECT_EQ(cli.size(), 42u);   // + H3b: oracle, oracle-weights, oracle-online, mosaic; + H5: val-multi-label,
+  EXPECT_EQ(yaml.size(), 40u);  //   no-drop-last, train-only; + issue 13: ddp-bucket-mb, bn-eval; + issue 14:
+                                //   patience, save-period, project, name, ema-blend-bn; + issue 15: allow-outside-root
 }
 
 std::string invalid_argument_of(const TrainOptions& o) {

@@ -116,6 +116,25 @@ TEST(AtomicFile, RemovesOnlyDeadWritersTempFiles) {
   fs::remove_all(d);
 }
 
+// remove_stale_temp_files_of(path): only path's own dead temps go; another
+// file's dead temp in the same folder (and a name that merely starts alike) stays.
+TEST(AtomicFile, RemovesOnlyOneFilesDeadTemps) {
+  const fs::path d = fresh_dir("stale_of");
+  std::ofstream(d / "store.json.tmp.99999999") << "stale";
+  std::ofstream(d / "store.json.tmp.99999998.3") << "stale, older form";
+  std::ofstream(d / ("store.json.tmp." + std::to_string(::getpid()))) << "live";
+  std::ofstream(d / "store.json2.tmp.99999999") << "another file's";
+  std::ofstream(d / "other.json.tmp.99999999") << "another file's";
+  EXPECT_EQ(util::remove_stale_temp_files_of(d / "store.json"), 2);
+  EXPECT_FALSE(fs::exists(d / "store.json.tmp.99999999"));
+  EXPECT_FALSE(fs::exists(d / "store.json.tmp.99999998.3"));
+  EXPECT_TRUE(fs::exists(d / ("store.json.tmp." + std::to_string(::getpid()))));
+  EXPECT_TRUE(fs::exists(d / "store.json2.tmp.99999999"));
+  EXPECT_TRUE(fs::exists(d / "other.json.tmp.99999999"));
+  EXPECT_EQ(util::remove_stale_temp_files_of(d / "missing" / "store.json"), 0);
+  fs::remove_all(d);
+}
+
 // The child: three atomic writes; run with AUXFT_FAULT_KILL_AT_RENAME=2.
 TEST(AtomicFile, DISABLED_ChildWritesThree) {
   const char* dir = std::getenv("AUXFT_UTIL_CHILD_DIR");

@@ -1,0 +1,3 @@
+base: &n [a, b]
+names: *n
+train: ~

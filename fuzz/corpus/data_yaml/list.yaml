@@ -1,0 +1,4 @@
+path: ds
+train: images/train
+val: [images/val, list.txt]
+names: [person, car]
