@@ -29,12 +29,15 @@ if(AUXFT_NATIVE)
   add_compile_options(-march=native)
 endif()
 if(AUXFT_SANITIZE)
-  # ASan + UBSan (scripts/test_sanitize.sh). float-cast-overflow is not part of gcc's
-  # "undefined" group; -fno-sanitize-recover makes every UBSan finding fail its test.
+  # ASan + UBSan (scripts/test_sanitize.sh, configured by scripts/configure_sanitize.sh:
+  # clang-14, together with AUXFT_FUZZ). float-cast-overflow is not part of gcc's
+  # "undefined" group (clang's has it); -fno-sanitize-recover makes every UBSan finding
+  # fail its test.
   set(AUXFT_SANITIZE_FLAGS -fsanitize=address,undefined,float-cast-overflow
       -fno-sanitize-recover=undefined,float-cast-overflow)
-  # -ffp-contract=off: the instrumentation changes which multiply-adds gcc fuses into FMAs,
-  # differently in two copies of one loop, which bitwise tests compare (docs/reliability.md).
+  # -ffp-contract=off: the instrumentation changes which multiply-adds the compiler fuses
+  # into FMAs, differently in two copies of one loop, which bitwise tests compare
+  # (docs/reliability.md).
   add_compile_options(${AUXFT_SANITIZE_FLAGS} -fno-omit-frame-pointer -ffp-contract=off)
   add_link_options(${AUXFT_SANITIZE_FLAGS})
 endif()

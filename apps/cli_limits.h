@@ -43,6 +43,14 @@ CLI::Validator IntListRange(int64_t lo, int64_t hi);
 // using 224"). A transform: the option receives the rounded value.
 CLI::Validator StrideImageSize();
 
+// The commands' usual integer option: its default shown in --help and
+// IntRange(lo, hi) checked at parse time.
+template <typename T>
+CLI::Option* add_bounded_option(CLI::App& cmd, const std::string& name, T& value, const std::string& help, int64_t lo,
+                                int64_t hi) {
+  return cmd.add_option(name, value, help)->capture_default_str()->check(IntRange(lo, hi));
+}
+
 // The texts behind the validators, for tests and for callers outside CLI11:
 // empty when the text passes.
 std::string int_range_error(const std::string& text, int64_t lo, int64_t hi);

@@ -117,17 +117,12 @@ void setup_cache_oracle(CLI::App& root) {
       ->capture_default_str();
   cmd->add_option("--weights", args->weights,
                   "DINOv2 safetensors (torch-hub or Hugging Face names; see scripts/convert_dinov2.py)");
-  cmd->add_option("--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14, 14..2048)")
-      ->capture_default_str()
-      ->check(IntRange(14, 2048));
+  add_bounded_option(*cmd, "--imgsz", args->imgsz, "Square letterboxed input size (multiple of 14, 14..2048)", 14,
+                     2048);
   cmd->add_option("--out", args->out, "Cache folder (created, or resumed when it exists)")->required();
   cmd->add_option("--splits", args->splits, "Comma-separated splits of the yaml")->capture_default_str();
-  cmd->add_option("--batch", args->batch, "Images per oracle forward")
-      ->capture_default_str()
-      ->check(IntRange(1, kMaxBatch));
-  cmd->add_option("--shard-size", args->shard_size, "Images per shard file")
-      ->capture_default_str()
-      ->check(IntRange(1, kMaxShardImages));
+  add_bounded_option(*cmd, "--batch", args->batch, "Images per oracle forward", 1, kMaxBatch);
+  add_bounded_option(*cmd, "--shard-size", args->shard_size, "Images per shard file", 1, kMaxShardImages);
   cmd->add_option("--resize", args->resize,
                   "linear: as the training loader with augmentation; eval: INTER_AREA when shrinking")
       ->capture_default_str();

@@ -142,16 +142,11 @@ void add_perseg(CLI::App& data) {
   cmd->add_option("--meta", opt->meta,
                   "yaml with fine_names, coarse_names, idmap (default: data/tables/perseg.yaml, the reference's); "
                   "object folders it does not list are skipped");
-  cmd->add_option("--episodes", opt->episodes, "episodes to draw")
-      ->capture_default_str()
-      ->check(IntRange(1, kMaxEpisodes));
-  cmd->add_option("--shots", opt->shots, "support images per object and episode")
-      ->capture_default_str()
-      ->check(IntRange(1, kMaxShots));
+  add_bounded_option(*cmd, "--episodes", opt->episodes, "episodes to draw", 1, kMaxEpisodes);
+  add_bounded_option(*cmd, "--shots", opt->shots, "support images per object and episode", 1, kMaxShots);
   cmd->add_option("--seed", opt->seed, "seed of the episode draw (same seed, same episodes.json)")->capture_default_str();
-  cmd->add_option("--max-images", opt->max_images, "at most N images per object, in name order (0 = all)")
-      ->capture_default_str()
-      ->check(IntRange(0, kMaxPerObject));
+  add_bounded_option(*cmd, "--max-images", opt->max_images, "at most N images per object, in name order (0 = all)", 0,
+                     kMaxPerObject);
   add_place_mode(cmd, *place);
   cmd->add_flag("--replace", opt->replace,
                 "--out holds an earlier conversion of other inputs: delete the files it wrote and convert afresh");
@@ -174,12 +169,10 @@ void add_core50(CLI::App& data) {
   cmd->add_option("--bbox", opt->bbox, "the extracted bbox.zip (sN/CropC_oM.txt); default: searched next to --src");
   cmd->add_option("--meta", opt->meta, "yaml with fine_names, coarse_names, idmap (default: data/tables/core50.yaml)");
   cmd->add_option("--sessions", *sessions, "comma-separated session numbers (default: every sN present)");
-  cmd->add_option("--frame-step", opt->frame_step, "keep every K-th frame of each object and session")
-      ->capture_default_str()
-      ->check(IntRange(1, kMaxPerObject));
-  cmd->add_option("--max-frames", opt->max_frames, "then at most N frames per object and session (0 = all)")
-      ->capture_default_str()
-      ->check(IntRange(0, kMaxPerObject));
+  add_bounded_option(*cmd, "--frame-step", opt->frame_step, "keep every K-th frame of each object and session", 1,
+                     kMaxPerObject);
+  add_bounded_option(*cmd, "--max-frames", opt->max_frames, "then at most N frames per object and session (0 = all)", 0,
+                     kMaxPerObject);
   cmd->add_option("--shots", *shots, "comma-separated support shots S, one episodes_{S}shot.json each")
       ->capture_default_str()
       ->check(IntListRange(1, kMaxShots));

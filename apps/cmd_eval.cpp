@@ -313,12 +313,8 @@ void setup_eval(CLI::App& root) {
       ->required();
   cmd->add_option("--meta", a->meta, "meta yaml with coarse_names/fine_names/idmap (default: see personalize/eval_sets.h)");
   cmd->add_option("--shots", a->shots, "support shots, comma list (1,5), each 1..1000")->capture_default_str();
-  cmd->add_option("--episodes", a->episodes, "episodes (seeds 0..N-1)")
-      ->capture_default_str()
-      ->check(IntRange(1, kMaxEpisodes));
-  cmd->add_option("--first-episode", a->first_episode, "first episode index")
-      ->capture_default_str()
-      ->check(IntRange(0, kMaxFirstEpisode));
+  add_bounded_option(*cmd, "--episodes", a->episodes, "episodes (seeds 0..N-1)", 1, kMaxEpisodes);
+  add_bounded_option(*cmd, "--first-episode", a->first_episode, "first episode index", 0, kMaxFirstEpisode);
   cmd->add_option("--features", a->features, "auxft (from --model) | last | concat | oracle-single | oracle-multi (from --base-model), comma list")
       ->capture_default_str();
   cmd->add_option("--learner", a->learner, "conditional | protonet-cos | protonet-l2 | simpleshot, comma list")

@@ -37,6 +37,7 @@
 #include "personalize/enroll_boxes.h"
 #include "personalize/personalizer.h"
 #include "util/atomic_file.h"
+#include "util/printable.h"
 #include "util/run_dir.h"
 
 namespace auxft::apps {
@@ -162,7 +163,8 @@ void run_personal_detect(const PersonalizeArgs& a) {
           txt += txt_row(d, f.image);
           if (a.save_crop) exporting::save_crop(out, d.label, f.stem(), f.image, d.det);
         }
-        std::printf("%s%s\n", line.c_str(), dets.empty() ? " nothing" : "");
+        // Coarse names come from the model: a control byte is printed as \xNN (issue 15).
+        std::printf("%s%s\n", util::printable(line).c_str(), dets.empty() ? " nothing" : "");
         if (a.save_txt) util::write_file_atomic(out / "labels" / (f.stem() + ".txt"), txt);
         cv::Mat annotated = f.image.clone();
         exporting::draw_labeled_boxes(annotated, draw, a.line_width);

@@ -1,5 +1,6 @@
 // `auxft train`: YOLOv8 + AuXFT Translator training (train/trainer.h); the
 // options are the rows of train/train_options.def.
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -14,6 +15,7 @@
 #include "apps/train_cli.h"
 #include "dist/process_group.h"
 #include "train/trainer.h"
+#include "util/parse.h"
 
 namespace auxft::apps {
 namespace {
@@ -25,12 +27,20 @@ std::string shortest(double v) {
 }
 
 // kPositive, kAtLeast and kRange: an integer, and the row's rule in the message
-// ("must be >= 1, got 0"), the same rule check_options applies.
+// ("must be >= 1, got 0"), the same rule check_options applies. The text is
+// read strictly (util::parse_int64): CLI11's lexical_cast let
+// "100000000000000000000" through as a huge --batch.
 CLI::Validator integer_rule(const train::OptionCheck& c) {
   return CLI::Validator(
       [c](std::string& text) -> std::string {
         int64_t v = 0;
-        if (!CLI::detail::lexical_cast(text, v)) return "not an integer: " + text;
+        try {
+          v = util::parse_int64(text, "option");
+        } catch (const std::out_of_range&) {  // beyond 64 bits: past the row's bound on that side
+          v = text.starts_with('-') ? INT64_MIN : INT64_MAX;
+        } catch (const std::invalid_argument&) {
+          return "not an integer: " + text;
+        }
         const std::string why = train::integer_rule_error(c, v);
         return why.empty() ? "" : why + ", got " + text;
       },
@@ -55,6 +65,20 @@ CLI::Validator finite_number(double min, bool min_allowed, double max = INFINITY
       "FINITE");
 }
 
+// kUnsigned (--seed): CLI11 reads "-1" into a uint64_t as 18446744073709551615.
+CLI::Validator unsigned_integer() {
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        try {
+          util::parse_uint64(text, "option");
+          return "";
+        } catch (const std::exception&) {
+          return "must be an integer in [0, 18446744073709551615], got " + text;
+        }
+      },
+      "UINT64");
+}
+
 }  // namespace
 
 // The options given on the command line, by long name without "--" (for --resume's check).
@@ -74,7 +98,8 @@ CLI::Validator validator_for(const train::OptionCheck& c) {
     case train::OptionCheck::kAtLeast:
     case train::OptionCheck::kPositive: return integer_rule(c);
     case train::OptionCheck::kThreadCount: return ThreadCount;
-    case train::OptionCheck::kFinite: return finite_number(c.min, c.min_allowed, c.max);
+    case train::OptionCheck::kFinite: return finite_number(c.min, c.min_allowed, std::min(c.max, c.limit));
+    case train::OptionCheck::kUnsigned: return unsigned_integer();
     case train::OptionCheck::kChoices: return CLI::IsMember(c.choices);
     case train::OptionCheck::kNone: break;
   }

@@ -3,11 +3,10 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
-#include <regex>
 #include <stdexcept>
 
+#include "core/npy_header.h"
 #include "util/atomic_file.h"
-#include "util/parse.h"
 
 namespace auxft {
 namespace {
@@ -52,41 +51,48 @@ void save_npy(const std::string& path, const Tensor& t) {
   util::write_file_atomic_parts(path, parts);
 }
 
+namespace {
+
+// magic(6) + major + minor version, then the header length: 2 bytes
+// (version 1.0) or 4 (2.0, 3.0), little-endian. numpy reads no other version.
+uint32_t read_header_length(std::ifstream& f, const std::string& path) {
+  unsigned char magic[8];
+  if (!f.read(reinterpret_cast<char*>(magic), 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0)
+    npy_error(path, "not a .npy file");
+  const int major = magic[6], minor = magic[7];
+  if (major < 1 || major > 3 || minor != 0)
+    npy_error(path, "unsupported format version " + std::to_string(major) + "." + std::to_string(minor) +
+                        " (1.0, 2.0 or 3.0)");
+  unsigned char len[4] = {0, 0, 0, 0};
+  if (!f.read(reinterpret_cast<char*>(len), major == 1 ? 2 : 4)) npy_error(path, "truncated header");
+  return uint32_t{len[0]} | uint32_t{len[1]} << 8 | uint32_t{len[2]} << 16 | uint32_t{len[3]} << 24;
+}
+
+DType dtype_of(const std::string& path, const std::string& descr) {
+  if (descr == "<f4") return DType::f32;
+  if (descr == "<f8") return DType::f64;
+  if (descr == "<i8") return DType::i64;
+  npy_error(path, "unsupported dtype '" + descr + "' (want <f4, <f8 or <i8)");
+}
+
+}  // namespace
+
 Tensor load_npy(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) npy_error(path, "cannot open");
-  char magic[8];
-  if (!f.read(magic, 8) || std::memcmp(magic, "\x93NUMPY", 6) != 0) npy_error(path, "not a .npy file");
-  uint32_t hlen = 0;
-  if (magic[6] == 1) {
-    uint16_t l16;
-    if (!f.read(reinterpret_cast<char*>(&l16), 2)) npy_error(path, "truncated header");
-    hlen = l16;
-  } else if (magic[6] == 2 || magic[6] == 3) {
-    if (!f.read(reinterpret_cast<char*>(&hlen), 4)) npy_error(path, "truncated header");
-  } else {
-    npy_error(path, "unsupported format version " + std::to_string(int(magic[6])));
-  }
-  if (hlen > (1u << 20)) npy_error(path, "header too large");
+  const uint32_t hlen = read_header_length(f, path);
+  if (hlen > (1u << 20)) npy_error(path, "header of " + std::to_string(hlen) + " bytes, at most 1048576");
   std::string header(hlen, '\0');
   if (!f.read(header.data(), hlen)) npy_error(path, "truncated header");
-  std::smatch m;
-  if (!std::regex_search(header, m, std::regex("'descr':\\s*'([^']*)'")))
-    npy_error(path, "header has no descr");
-  std::string descr = m[1];
-  DType dt;
-  if (descr == "<f4") dt = DType::f32;
-  else if (descr == "<f8") dt = DType::f64;
-  else if (descr == "<i8") dt = DType::i64;
-  else npy_error(path, "unsupported dtype '" + descr + "' (want <f4, <f8 or <i8)");
-  if (!std::regex_search(header, m, std::regex("'fortran_order':\\s*(True|False)")))
-    npy_error(path, "header has no fortran_order");
-  if (m[1] == "True") npy_error(path, "Fortran order is not supported");
-  if (!std::regex_search(header, m, std::regex("'shape':\\s*\\(([^)]*)\\)")))
-    npy_error(path, "header has no shape");
-  Shape shape;
-  std::string dims = m[1];
-  std::regex num("\\d+");
+  NpyHeader h;
+  try {
+    h = parse_npy_header(header);
+  } catch (const std::invalid_argument& e) {
+    npy_error(path, e.what());
+  }
+  const DType dt = dtype_of(path, h.descr);
+  if (h.fortran_order) npy_error(path, "Fortran order is not supported");
+  const Shape shape(h.shape.begin(), h.shape.end());
   // The shape must fit in the bytes left in the file before anything is
   // allocated from it: "(99999999999999999999,)" or "(10**9, 10**9)" in a
   // damaged header is an error naming the file, not "stoll" or bad_alloc.
@@ -95,16 +101,8 @@ Tensor load_npy(const std::string& path) {
   const auto available = static_cast<uint64_t>(f.tellg() - data_start);
   f.seekg(data_start);
   uint64_t need = dtype_size(dt);
-  for (auto it = std::sregex_iterator(dims.begin(), dims.end(), num); it != std::sregex_iterator(); ++it) {
-    int64_t d = 0;
-    try {
-      d = util::parse_int64(it->str(), "shape dimension");
-    } catch (const std::exception& e) {
-      npy_error(path, e.what());
-    }
+  for (const int64_t d : shape)
     need = d == 0 ? 0 : (need > available / static_cast<uint64_t>(d) ? available + 1 : need * static_cast<uint64_t>(d));
-    shape.push_back(d);
-  }
   if (need > available)
     npy_error(path, "truncated data: shape " + shape_str(shape) + " needs more than the " + std::to_string(available) +
                         " bytes after the header");

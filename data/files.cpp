@@ -1,16 +1,21 @@
 #include "data/files.h"
 
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
+#include <cstring>
 #include <fstream>
 #include <set>
+#include <stdexcept>
 #include <utility>
 #include <sstream>
 #include <system_error>
 
 #include "util/atomic_file.h"
+#include "util/write_error.h"
 
 namespace auxft::data {
 
@@ -22,13 +27,31 @@ void data_error(const std::string& file, int64_t line, const std::string& msg) {
   throw DataError(where(file, line) + ": " + msg);
 }
 
-std::string read_text_file(const fs::path& path) {
+namespace {
+
+[[noreturn]] void text_file_too_large(const fs::path& path, const std::string& size, uint64_t max_bytes) {
+  const std::string mib = max_bytes % (1 << 20) == 0 ? " (" + std::to_string(max_bytes >> 20) + " MiB)" : "";
+  data_error(path.string(), 0,
+             "file of " + size + " bytes exceeds the limit of " + std::to_string(max_bytes) + " bytes" + mib +
+                 " for a text file");
+}
+
+}  // namespace
+
+std::string read_text_file(const fs::path& path, uint64_t max_bytes) {
   std::ifstream in(path, std::ios::binary);
   if (!in) data_error(path.string(), 0, "cannot open file");
-  std::ostringstream ss;
-  ss << in.rdbuf();
+  std::error_code ec;
+  const uintmax_t size = fs::file_size(path, ec);  // fails for a pipe or a device: the read below bounds those
+  if (!ec && size > max_bytes) text_file_too_large(path, std::to_string(size), max_bytes);
+  std::string text;
+  char chunk[1 << 16];
+  while (in.read(chunk, sizeof chunk) || in.gcount() > 0) {
+    text.append(chunk, static_cast<size_t>(in.gcount()));
+    if (text.size() > max_bytes) text_file_too_large(path, "more than " + std::to_string(max_bytes), max_bytes);
+  }
   if (in.bad()) data_error(path.string(), 0, "read error");
-  return ss.str();
+  return text;
 }
 
 PlaceMode parse_place_mode(const std::string& s) {
@@ -38,6 +61,41 @@ PlaceMode parse_place_mode(const std::string& s) {
   if (s == "copy") return PlaceMode::kCopy;
   throw std::invalid_argument("unknown mode '" + s + "' (auto, hardlink, symlink or copy)");
 }
+
+namespace {
+
+// src -> tmp by read/write: fs::copy_file turns a short sendfile (a full disk)
+// into EIO (libstdc++), so its error read "cannot place ...: Input/output error".
+// A failed write throws util/write_error.h's "<errno text> writing <dst>".
+void copy_to_temp(const fs::path& src, const fs::path& tmp, const fs::path& dst) {
+  const int in = ::open(src.c_str(), O_RDONLY | O_CLOEXEC);
+  if (in < 0) data_error(src.string(), 0, std::string("cannot read source: ") + std::strerror(errno));
+  const int out = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  int read_err = 0, write_err = out < 0 ? errno : 0;
+  char buf[1 << 16];
+  while (out >= 0 && read_err == 0 && write_err == 0) {
+    const ssize_t n = ::read(in, buf, sizeof buf);
+    if (n <= 0) {
+      read_err = n < 0 && errno != EINTR ? errno : 0;
+      if (n == 0 || read_err != 0) break;
+      continue;
+    }
+    for (ssize_t done = 0; done < n && write_err == 0;) {
+      const ssize_t w = ::write(out, buf + done, static_cast<size_t>(n - done));
+      if (w >= 0) done += w;
+      else if (errno != EINTR) write_err = errno;
+    }
+  }
+  ::close(in);
+  if (out >= 0 && ::close(out) != 0 && write_err == 0) write_err = errno;
+  if (read_err == 0 && write_err == 0) return;
+  std::error_code ignore;
+  fs::remove(tmp, ignore);
+  if (read_err != 0) data_error(src.string(), 0, std::string("cannot read source: ") + std::strerror(read_err));
+  throw std::runtime_error(util::write_error_message(dst, write_err));
+}
+
+}  // namespace
 
 Placed place_file(const fs::path& src, const fs::path& dst, PlaceMode mode) {
   std::error_code ec;
@@ -60,7 +118,7 @@ Placed place_file(const fs::path& src, const fs::path& dst, PlaceMode mode) {
   if (mode == PlaceMode::kCopy || (mode == PlaceMode::kAuto && ec)) {
     // Hard links fail across file systems (EXDEV) or where not allowed: copy.
     ec.clear();
-    fs::copy_file(src, tmp, fs::copy_options::overwrite_existing, ec);
+    copy_to_temp(src, tmp, dst);
     how = Placed::kCopied;
   }
   if (ec) {

@@ -23,8 +23,13 @@ struct DataError : std::runtime_error {
 [[noreturn]] void data_error(const std::string& file, int64_t line, const std::string& msg);
 std::string where(const std::string& file, int64_t line);  // "file:line" or "file"
 
-// Reads a whole (small) file; throws DataError naming the file if it cannot.
-std::string read_text_file(const fs::path& path);
+// Reads a whole (small) file; throws DataError naming the file if it cannot,
+// or when it holds more than max_bytes (issue 15: a list file, manifest or
+// JSON table is read whole, so "/dev/zero" or a 50 GB file given as one must
+// be refused, not exhaust the memory):
+//   "list.txt: file of 70000000 bytes exceeds the limit of 67108864 bytes (64 MiB) for a text file"
+inline constexpr uint64_t kMaxTextFileBytes = uint64_t{64} << 20;
+std::string read_text_file(const fs::path& path, uint64_t max_bytes = kMaxTextFileBytes);
 
 // How an image gets into an output dataset.
 enum class PlaceMode { kAuto, kHardlink, kSymlink, kCopy };  // kAuto: hardlink, else copy

@@ -1,6 +1,7 @@
 #include "data/labels.h"
 
 #include <algorithm>
+#include <bit>
 #include <cctype>
 #include <charconv>
 #include <cmath>
@@ -8,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <system_error>
+#include <unordered_set>
 
 #include "data/files.h"
 #include "util/printable.h"
@@ -117,8 +119,22 @@ bool parse_label_line(const std::string& line, int num_classes, Box& out) {
   return true;
 }
 
+namespace {
+// A hash consistent with Box::operator== (float ==): -0 and +0 hash alike;
+// a NaN never equals itself, so it never counts as a duplicate either way.
+struct BoxHash {
+  size_t operator()(const Box& b) const {
+    size_t h = std::hash<int>()(b.cls);
+    for (float v : {b.cx, b.cy, b.w, b.h})
+      h = h * 1000003u ^ std::hash<uint32_t>()(std::bit_cast<uint32_t>(v == 0.0f ? 0.0f : v));
+    return h;
+  }
+};
+}  // namespace
+
 std::vector<Box> read_label_file(const std::string& path, const LabelOptions& opt, LabelStats& stats) {
   std::vector<Box> boxes;
+  std::unordered_set<Box, BoxHash> seen;  // duplicates in O(1) each (up to max_rows rows)
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     std::error_code ec;
@@ -152,7 +168,7 @@ std::vector<Box> read_label_file(const std::string& path, const LabelOptions& op
     if (++rows > opt.max_rows)
       data_error(path, line_no, "more than " + std::to_string(opt.max_rows) + " rows (limit max_rows)");
     if (!parsed) continue;
-    if (std::find(boxes.begin(), boxes.end(), b) != boxes.end()) {
+    if (!seen.insert(b).second) {
       ++stats.duplicates;
       continue;
     }

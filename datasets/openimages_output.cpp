@@ -189,7 +189,7 @@ ImportOutput ImportOutput::claim(const fs::path& dir, const ImportInputs& inputs
   // Temp files of a killed run of ours (their writer is gone).
   util::remove_stale_temp_files(dir);
   for (const char* s : kSplits)
-    for (const fs::path sub : {fs::path(s), fs::path(s) / "images", fs::path(s) / "labels"})
+    for (const fs::path& sub : {fs::path(s), fs::path(s) / "images", fs::path(s) / "labels"})
       util::remove_stale_temp_files(dir / sub);
   if (earlier.inputs_ == inputs) {
     earlier.state_ = OutputState::kResumed;
@@ -299,7 +299,7 @@ void ImportOutput::remove_everything_owned() {
   // The folders the import made, where they are now empty (remove() leaves a non-empty one).
   std::error_code ec;
   for (const char* s : kSplits)
-    for (const fs::path sub : {fs::path(s) / "images", fs::path(s) / "labels", fs::path(s)}) fs::remove(dir_ / sub, ec);
+    for (const fs::path& sub : {fs::path(s) / "images", fs::path(s) / "labels", fs::path(s)}) fs::remove(dir_ / sub, ec);
   files_.clear();
   images_.clear();
 }

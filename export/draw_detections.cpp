@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 
+#include "util/printable.h"
+
 namespace auxft::exporting {
 namespace {
 
@@ -64,8 +66,10 @@ void draw_labeled_boxes(cv::Mat& img, const std::vector<LabeledBox>& boxes, int 
   }
   std::vector<cv::Rect> placed;
   for (const LabeledBox& b : boxes) {
+    // Class and instance names are data: a control byte is drawn as \xNN (issue 15).
+    const std::string text = util::printable(b.label);
     int base = 0;
-    const cv::Size ts = cv::getTextSize(b.label, cv::FONT_HERSHEY_SIMPLEX, fs, tf, &base);
+    const cv::Size ts = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, fs, tf, &base);
     // The filled box holds the glyphs' full height (ascent + baseline + the
     // stroke), so a label stacked right under it is not overprinted.
     const std::optional<cv::Rect> at = place_label({static_cast<int>(b.det.x1), static_cast<int>(b.det.y1)},
@@ -74,7 +78,7 @@ void draw_labeled_boxes(cv::Mat& img, const std::vector<LabeledBox>& boxes, int 
     const cv::Rect r = *at;
     placed.push_back(r);
     cv::rectangle(img, r, class_color(b.det.cls), cv::FILLED, cv::LINE_AA);
-    cv::putText(img, b.label, {r.x + 1, r.y + ts.height + 1}, cv::FONT_HERSHEY_SIMPLEX, fs, cv::Scalar(255, 255, 255),
+    cv::putText(img, text, {r.x + 1, r.y + ts.height + 1}, cv::FONT_HERSHEY_SIMPLEX, fs, cv::Scalar(255, 255, 255),
                 tf, cv::LINE_AA);
   }
 }

@@ -11,6 +11,7 @@
 #include "data/image.h"
 #include "export/draw_detections.h"
 #include "util/atomic_file.h"
+#include "util/printable.h"
 
 namespace auxft::exporting {
 namespace {
@@ -21,16 +22,19 @@ std::string class_name(int c, const std::vector<std::string>& names) {
   return c >= 0 && c < static_cast<int>(names.size()) ? names[c] : "class" + std::to_string(c);
 }
 
-// "2 persons, 1 bus" (ultralytics' verbose line, with a plain plural 's').
+}  // namespace
+
 std::string summary_line(const std::vector<nn::Detection>& dets, const std::vector<std::string>& names) {
   std::map<int, int> count;
   for (const auto& d : dets) ++count[d.cls];
   std::string s;
   for (const auto& [c, n] : count) {
-    s += (s.empty() ? "" : ", ") + std::to_string(n) + " " + class_name(c, names) + (n > 1 ? "s" : "");
+    s += (s.empty() ? "" : ", ") + std::to_string(n) + " " + util::printable(class_name(c, names)) + (n > 1 ? "s" : "");
   }
   return s.empty() ? "(no detections)" : s;
 }
+
+namespace {
 
 // y [1, 4 + nc, A] with the class rows outside keep zeroed (a copy).
 Tensor keep_only(const Tensor& y_in, const std::vector<int>& keep_classes) {
@@ -137,6 +141,7 @@ PredictSummary predict_files(Detector& det, const std::vector<std::filesystem::p
                        summary_line(p.dets, opt.names).c_str(), p.ms_inf);
       },
       skip);
+  pictures.close();  // commits the last annotated video (export/predict_source.h)
   return sum;
 }
 

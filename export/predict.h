@@ -45,6 +45,11 @@ struct PipelineOptions {
 std::vector<nn::Detection> select_detections(const Tensor& y, const nn::NmsOptions& nms,
                                              const std::vector<int>& keep_classes = {});
 
+// The per-image stdout summary: "2 persons, 1 bus" (ultralytics' verbose line,
+// with a plain plural 's'), "(no detections)"; names written with
+// util::printable (a class name is data: no raw control byte reaches the terminal).
+std::string summary_line(const std::vector<nn::Detection>& dets, const std::vector<std::string>& names);
+
 struct ImagePrediction {
   NetworkInput input;                  // the letterboxed tensor and its geometry
   DetectorOutput out;                  // y, feats (and r1 when asked)

@@ -1,7 +1,9 @@
 // Sources and annotated outputs of the predict commands (see predict_source.h).
 #include "export/predict_source.h"
 
+#include <fcntl.h>
 #include <glob.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -13,7 +15,10 @@
 
 #include "data/files.h"
 #include "data/image.h"
+#include "data/image_header.h"
+#include "util/atomic_file.h"
 #include "util/printable.h"
+#include "util/write_error.h"
 
 namespace auxft::exporting {
 namespace fs = std::filesystem;
@@ -80,6 +85,23 @@ std::vector<fs::path> expand_list(const fs::path& list) {
   return out;
 }
 
+// The frame size the container claims, against the image pixel limit (issue
+// 15): a stream of 100000x100000 frames is refused before its first frame is
+// decoded. "" when it may be read, or when the container does not say.
+std::string video_frame_size_error(const cv::VideoCapture& cap) {
+  auto side = [&](int property) -> int64_t {
+    constexpr double kMaxSide = 1 << 30;  // keeps width * height in int64 (the limit refuses it anyway)
+    const double v = cap.get(property);
+    return std::isfinite(v) && v > 0 ? std::llround(std::min(v, kMaxSide)) : 0;
+  };
+  data::ImageHeader h;
+  h.format = "video";
+  h.width = side(cv::CAP_PROP_FRAME_WIDTH);
+  h.height = side(cv::CAP_PROP_FRAME_HEIGHT);
+  if (h.width == 0 || h.height == 0) return {};
+  return data::image_pixels_error(h, 0, data::max_image_pixels());
+}
+
 }  // namespace
 
 bool is_video_file(const fs::path& p) {
@@ -132,6 +154,10 @@ void for_each_frame(const std::vector<fs::path>& files, const std::function<void
       skip(f.path, "cannot open the video (OpenCV VideoCapture)");
       continue;
     }
+    if (const std::string why = video_frame_size_error(cap); !why.empty()) {
+      skip(f.path, why);
+      continue;
+    }
     f.frames = std::max<int64_t>(0, std::llround(cap.get(cv::CAP_PROP_FRAME_COUNT)));
     f.fps = cap.get(cv::CAP_PROP_FPS);
     int64_t n = 0;
@@ -143,17 +169,84 @@ void for_each_frame(const std::vector<fs::path>& files, const std::function<void
   }
 }
 
+// The annotated video goes to a temp file beside its final name, keeping the
+// extension (OpenCV picks the container from it), and is renamed into place
+// once complete: a full disk never leaves a torn .mp4 under the final name.
 struct AnnotatedOutput::Video {
-  fs::path source, target;
+  fs::path source, target, temp;
   cv::VideoWriter writer;
+  int64_t frames = 0;
 };
 
+namespace {
+
+// "<out>/<stem>.tmp.<pid>.mp4".
+fs::path video_temp_path(const fs::path& target) {
+  return target.parent_path() / (target.stem().string() + ".tmp." + std::to_string(::getpid()) + ".mp4");
+}
+
+// Creates the (empty) temp file ourselves first: VideoWriter reports no
+// errno, so a read-only or full disk is named here ("<errno text> writing <target>").
+void create_video_temp(const fs::path& temp, const fs::path& target) {
+  const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw std::runtime_error(util::write_error_message(target, errno));
+  ::close(fd);
+}
+
+// Why a written video is unreadable: VideoWriter drops its write errors
+// (FFmpeg's avio error flag is never checked), so append a block to the temp
+// file and return the errno that gives (ENOSPC on a full disk); 0 when it
+// writes (then the cause was something else).
+int probe_write_errno(const fs::path& temp) {
+  const int fd = ::open(temp.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC);
+  if (fd < 0) return errno;
+  const std::array<char, 65536> block{};
+  int err = 0;
+  for (size_t done = 0; done < block.size() && err == 0;) {
+    const ssize_t w = ::write(fd, block.data() + done, block.size() - done);
+    if (w < 0) err = errno;
+    else done += static_cast<size_t>(w);
+  }
+  if (::close(fd) != 0 && err == 0) err = errno;
+  return err;
+}
+
+// The frames a finished video file holds as its container says (0 when
+// OpenCV cannot open it: an mp4 whose index, written last, is missing).
+int64_t frames_in_video(const fs::path& p) {
+  cv::VideoCapture cap(p.string());
+  if (!cap.isOpened()) return 0;
+  return std::max<int64_t>(0, std::llround(cap.get(cv::CAP_PROP_FRAME_COUNT)));
+}
+
+}  // namespace
+
 AnnotatedOutput::AnnotatedOutput(fs::path out_dir) : out_(std::move(out_dir)) {}
-AnnotatedOutput::~AnnotatedOutput() { close(); }
+
+AnnotatedOutput::~AnnotatedOutput() {
+  // Not closed (an error stopped the run): the unfinished video is dropped.
+  if (!video_) return;
+  video_->writer.release();
+  std::error_code ec;
+  fs::remove(video_->temp, ec);
+}
 
 void AnnotatedOutput::close() {
-  if (video_) video_->writer.release();
-  video_.reset();
+  if (!video_) return;
+  const std::unique_ptr<Video> v = std::move(video_);
+  v->writer.release();
+  // Verified by reading it back: the only sign of a failed write.
+  const int64_t got = frames_in_video(v->temp);
+  if (got != v->frames) {
+    const int err = probe_write_errno(v->temp);
+    std::error_code ec;
+    fs::remove(v->temp, ec);
+    throw std::runtime_error(err != 0 ? util::write_error_message(v->target, err)
+                                      : v->target.string() + ": the annotated video reads back with " +
+                                            std::to_string(got) + " of its " + std::to_string(v->frames) +
+                                            " frames (OpenCV VideoWriter, mp4v)");
+  }
+  util::commit_file(v->temp, v->target, util::Sync::rename_only);  // regenerable, as the annotated images
 }
 
 fs::path AnnotatedOutput::write(const SourceFrame& f, const cv::Mat& annotated) {
@@ -164,15 +257,22 @@ fs::path AnnotatedOutput::write(const SourceFrame& f, const cv::Mat& annotated) 
   }
   if (!video_ || video_->source != f.path) {
     close();
-    video_ = std::make_unique<Video>();
-    video_->source = f.path;
-    video_->target = out_ / (f.path.stem().string() + ".mp4");
+    auto v = std::make_unique<Video>();
+    v->source = f.path;
+    v->target = out_ / (f.path.stem().string() + ".mp4");
+    v->temp = video_temp_path(v->target);
+    create_video_temp(v->temp, v->target);
     const double fps = f.fps > 0 && std::isfinite(f.fps) ? f.fps : 30.0;
-    video_->writer.open(video_->target.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, annotated.size());
-    if (!video_->writer.isOpened())
-      throw std::runtime_error(video_->target.string() + ": cannot write the annotated video (OpenCV VideoWriter, mp4v)");
+    v->writer.open(v->temp.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), fps, annotated.size());
+    if (!v->writer.isOpened()) {
+      std::error_code ec;
+      fs::remove(v->temp, ec);
+      throw std::runtime_error(v->target.string() + ": cannot write the annotated video (OpenCV VideoWriter, mp4v)");
+    }
+    video_ = std::move(v);
   }
   video_->writer.write(annotated);
+  ++video_->frames;
   return video_->target;
 }
 

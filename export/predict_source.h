@@ -56,15 +56,20 @@ void for_each_frame(const std::vector<std::filesystem::path>& files,
                     const std::function<void(const std::filesystem::path&, const std::string&)>& skip);
 
 // The annotated pictures of a run: <out>/<file name> per image, frames
-// appended to <out>/<stem>.mp4 per video (closed when the next file starts,
-// on close() and in the destructor).
+// appended to <out>/<stem>.mp4 per video. A video is written to
+// <out>/<stem>.tmp.<pid>.mp4 and renamed into place when the next file starts
+// or on close(), after reading it back (a failed write, e.g. a full disk,
+// throws "<errno text> writing <out>/<stem>.mp4" and removes the temp file).
+// close() must be called at the end of a run: the destructor drops an
+// unclosed video (an error stopped the run).
 class AnnotatedOutput {
  public:
   explicit AnnotatedOutput(std::filesystem::path out_dir);
   ~AnnotatedOutput();
   AnnotatedOutput(const AnnotatedOutput&) = delete;
   AnnotatedOutput& operator=(const AnnotatedOutput&) = delete;
-  // Returns where it went. Throws std::runtime_error when the video cannot be opened for writing.
+  // Returns where it went. Throws std::runtime_error when the video cannot be
+  // opened for writing, or the previous video cannot be committed.
   std::filesystem::path write(const SourceFrame& f, const cv::Mat& annotated);
   void close();
 

@@ -24,7 +24,8 @@ void read_all(const std::string& path) {
     if (csv.line() <= last_line) throw std::logic_error("csv: record line numbers do not increase");
     last_line = csv.line();
   }
-  if (csv.bytes_read() > csv.file_size()) throw std::logic_error("csv: read more bytes than the file holds");
+  // +1: a missing final newline is counted as if present (datasets/csv.cpp, csv_remap_test).
+  if (csv.bytes_read() > csv.file_size() + 1) throw std::logic_error("csv: read more bytes than the file holds");
 }
 
 }  // namespace

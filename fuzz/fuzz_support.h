@@ -14,10 +14,12 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <stdexcept>
 #include <string>
 #include <string_view>
+#include <system_error>
 
 namespace auxft::fuzz {
 
@@ -25,15 +27,32 @@ inline std::string_view as_view(const uint8_t* data, size_t size) {
   return {reinterpret_cast<const char*>(data), size};
 }
 
-// A per-process scratch folder under TMPDIR (or /tmp), made once.
-inline const std::string& scratch_dir() {
-  static const std::string dir = [] {
+// A per-process scratch folder under TMPDIR (or /tmp), made on first use and
+// removed with everything in it when the process exits normally (the replay
+// ctest, a libFuzzer run reaching -max_total_time); after a crash it stays
+// for the post-mortem.
+class ScratchDir {
+ public:
+  ScratchDir() {
     const char* tmp = std::getenv("TMPDIR");
-    std::string d = std::string(tmp && *tmp ? tmp : "/tmp") + "/auxft_fuzz_" + std::to_string(::getpid());
-    ::mkdir(d.c_str(), 0700);
-    return d;
-  }();
-  return dir;
+    path_ = std::string(tmp && *tmp ? tmp : "/tmp") + "/auxft_fuzz_" + std::to_string(::getpid());
+    ::mkdir(path_.c_str(), 0700);
+  }
+  ~ScratchDir() {
+    std::error_code ec;  // best effort: nothing to report to at exit
+    std::filesystem::remove_all(path_, ec);
+  }
+  ScratchDir(const ScratchDir&) = delete;
+  ScratchDir& operator=(const ScratchDir&) = delete;
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+inline const std::string& scratch_dir() {
+  static const ScratchDir dir;
+  return dir.path();
 }
 
 // Writes bytes to <scratch>/<name> (overwriting) and returns the path.

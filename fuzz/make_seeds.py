@@ -3,13 +3,19 @@
 stdlib only: small valid inputs of each format plus a few near misses. Run from
 anywhere; rewrites the generated files. oracle_manifest's seeds are not made
 here: they are a real cache (`auxft cache-oracle --imgsz 28 --shard-size 1`
-on two 20x16 PNGs, cut to one entry), manifest.json + NUL + shard-00000.bin."""
+on two 20x16 PNGs, cut to one entry), manifest.json + NUL + shard-00000.bin.
+serve_request's JPEG and WebP seeds (raw_jpeg.bin, raw_webp_*.bin: the route
+byte 0 + a 5x3 image) are cv::imencode output, committed; the seeds derived
+from them (EXIF, multipart) are made here.
+`make_seeds.py <target> ...` rewrites only those targets' seeds (the .pt seed
+is a zip with the current time in it: rewriting it changes its bytes)."""
 import io
 import json
 import pickle
 import struct
 import sys
 import zipfile
+import zlib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent / "corpus"
@@ -197,9 +203,60 @@ def seeds_torch_pickle():
     put("torch_pickle", "state_dict.pt", zbuf.getvalue())
 
 
+def png(width, height, rgb_rows=None):
+    def chunk(kind, body):
+        return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    if rgb_rows is None:  # header only: a claim, no pixels
+        return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr)
+    raw = b"".join(b"\x00" + row for row in rgb_rows)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b"")
+
+
+def bmp(width, height):
+    row = bytes(range(3 * width)) + b"\x00" * (-3 * width % 4)
+    pixels = row * height
+    info = struct.pack("<IiiHHIIiiII", 40, width, height, 1, 24, 0, len(pixels), 2835, 2835, 0, 0)
+    return b"BM" + struct.pack("<IHHI", 14 + 40 + len(pixels), 0, 0, 14 + 40) + info + pixels
+
+
+def with_exif_orientation(jpeg, orientation):
+    """The JPEG with an APP1 Exif segment (big-endian TIFF, one IFD0 entry: Orientation) after SOI."""
+    tiff = b"MM\x00\x2a" + struct.pack(">I", 8) + struct.pack(">H", 1)
+    tiff += struct.pack(">HHIHH", 0x0112, 3, 1, orientation, 0) + struct.pack(">I", 0)
+    body = b"Exif\x00\x00" + tiff
+    return jpeg[:2] + b"\xff\xe1" + struct.pack(">H", len(body) + 2) + body + jpeg[2:]
+
+
+def seeds_serve_request():
+    d = ROOT / "serve_request"
+    jpeg = (d / "raw_jpeg.bin").read_bytes()[1:]
+    tiny_png = png(4, 3, [b"".join(bytes([40 * x, 80 * y, 200]) for x in range(4)) for y in range(3)])
+    gif = (b"GIF89a\x01\x00\x01\x00\x80\x00\x00\x00\x00\x00\xff\xff\xff!\xf9\x04\x01\x00\x00\x00\x00"
+           b",\x00\x00\x00\x00\x01\x00\x01\x00\x00\x02\x02D\x01\x00;")
+    raw = {"png": tiny_png, "png_huge_claim": png(100000, 100000),
+           "png_over_limit": png(300, 300, [bytes(900)] * 300),  # 90000 px: a real image over the target's limit "bmp": bmp(3, 2), "gif": gif,
+           "jpeg_exif_rot90": with_exif_orientation(jpeg, 6), "ppm": b"P6\n2 2\n255\n" + bytes(12)}
+    for name, data in raw.items():
+        put("serve_request", f"raw_{name}.bin", b"\x00" + data)
+    form = [b"image", tiny_png, b"box", b"1,0.5,3,2.5", b"name", b"my mug", b"coarse", b"cat"]
+    put("serve_request", "form_enroll.bin", b"\x01" + b"\x00".join(form))
+    put("serve_request", "form_no_image.bin", b"\x01" + b"\x00".join([b"box", b"1,2,3", b"name", b""]))
+    enroll = [{"image_id": "0123456789abcdef", "box": [1, 2, 30.5, 40], "name": "my mug", "coarse": "cat"},
+              {"image_id": "x", "box": [0, 0, 1, 1], "name": "Tasse \u00e4\u00f6\u00fc", "coarse": 2},
+              {"image_id": "x", "box": [5, 5, 5, 9], "name": " padded", "coarse": None}]
+    for i, body in enumerate(enroll):
+        put("serve_request", f"enroll_{i}.bin", b"\x02" + json.dumps(body, ensure_ascii=False).encode())
+    put("serve_request", "rename.bin", b"\x03" + json.dumps({"to": "new name"}).encode())
+    put("serve_request", "rename_bad.bin", b"\x03" + b'{"to": "a/b"}')
+    for i, name in enumerate([b"my mug", b"\xc2\x85bell", b"\xed\xa0\x80", b"x" * 65]):
+        put("serve_request", f"name_{i}.bin", b"\x04" + name)
+
+
 if __name__ == "__main__":
+    only = set(sys.argv[1:])
     for name, fn in sorted(globals().items()):
-        if name.startswith("seeds_"):
+        if name.startswith("seeds_") and (not only or name[len("seeds_"):] in only):
             fn()
     total = {d.name: sum(f.stat().st_size for f in d.iterdir()) for d in ROOT.iterdir()}
     for k, v in sorted(total.items()):

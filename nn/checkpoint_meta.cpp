@@ -307,7 +307,13 @@ std::vector<std::string> parse_names_json(const std::string& text) {
   } else if (j.is_object()) {
     for (auto it = j.begin(); it != j.end(); ++it) {
       // Bounded: {"99999999999": "x"} would otherwise resize the list to 10^11 names.
-      const auto id = static_cast<size_t>(util::parse_int64_in(it.key(), 0, kMaxNamesId, "auxft.names: class id"));
+      // A bad key is bad data: std::runtime_error, like every other rejection here.
+      size_t id = 0;
+      try {
+        id = static_cast<size_t>(util::parse_int64_in(it.key(), 0, kMaxNamesId, "auxft.names: class id"));
+      } catch (const std::logic_error& e) {  // parse_int64_in: invalid_argument, out_of_range
+        throw std::runtime_error(e.what());
+      }
       if (id >= names.size()) names.resize(id + 1);
       names[id] = it.value().is_string() ? it.value().get<std::string>() : it.value().dump();
     }

@@ -75,6 +75,8 @@ struct CheckpointMeta {
 };
 
 // Parses auxft.names (a JSON array, or an object {"0": "person", ...}).
+// Throws std::runtime_error (not a JSON array or object, an object key that
+// is not a class id in [0, 999999]).
 std::vector<std::string> parse_names_json(const std::string& json);
 
 }  // namespace auxft::nn

@@ -39,7 +39,7 @@ struct EvalSetOptions {
   std::string meta;       // meta yaml; empty = see above
   int support = 1;        // shots S (CORe50, iCub, POD; PerSeg uses the file's)
   int val_mode = 3;       // POD query folder
-  data::ScanOptions scan = {data::LabelOptions{}, false, true, "eval"};
+  data::ScanOptions scan = {data::LabelOptions{}, false, true, "eval", {}};
 };
 
 struct Episode {

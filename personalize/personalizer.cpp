@@ -36,9 +36,17 @@ int best_matching_detection(const std::vector<nn::Detection>& dets, const PixelB
 
 Personalizer::Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store,
                            int imgsz, oracle::Oracle* oracle)
+    : Personalizer(model, features, store, imgsz, oracle, nullptr) {}
+
+Personalizer::Personalizer(exporting::Detector& model, const std::string& model_sha256, const FeatureOptions& features,
+                           PrototypeStore& store, int imgsz, oracle::Oracle* oracle)
+    : Personalizer(model, features, store, imgsz, oracle, &model_sha256) {}
+
+Personalizer::Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store,
+                           int imgsz, oracle::Oracle* oracle, const std::string* model_sha256)
     : model_(model), fx_(model, features, oracle), store_(store),
       imgsz_(imgsz > 0 ? imgsz : static_cast<int>(model.imgsz())) {
-  const std::string hash = util::sha256_file(model.path());
+  const std::string hash = model_sha256 ? *model_sha256 : util::sha256_file(model.path());
   if (store_.instances.empty()) {
     store_.model_sha256 = hash;
     store_.features = to_string(features.kind);

@@ -44,6 +44,10 @@ class Personalizer {
   // file (checked by hash) and the same features, else std::runtime_error.
   Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store, int imgsz = 0,
                oracle::Oracle* oracle = nullptr);
+  // The same with the model file's sha256 (util::sha256_file(model.path()))
+  // known already: a server hashes its model once, not per request.
+  Personalizer(exporting::Detector& model, const std::string& model_sha256, const FeatureOptions& features,
+               PrototypeStore& store, int imgsz = 0, oracle::Oracle* oracle = nullptr);
 
   // How to prepare an image for enroll / detect: {auxft_eval, imgsz()}.
   exporting::InputOptions input_options() const;
@@ -68,6 +72,9 @@ class Personalizer {
   const Timing& last_timing() const { return last_timing_; }
 
  private:
+  // model_sha256 null: hash the model file here.
+  Personalizer(exporting::Detector& model, const FeatureOptions& features, PrototypeStore& store, int imgsz,
+               oracle::Oracle* oracle, const std::string* model_sha256);
   void check_input(const exporting::NetworkInput& in) const;
   exporting::Detector& model_;
   FeatureExtractor fx_;

@@ -56,20 +56,25 @@ std::optional<int64_t> bounded_integer(const json& e, const char* key, const std
   return v.get<int64_t>();
 }
 
-// Why `name` cannot be an instance name ("" when it can): empty, longer than
-// kMaxNameBytes, or holding a control byte (it is printed and drawn).
-std::string name_error(const std::string& name) {
-  if (name.empty()) return "empty instance name";
+// Why `name` cannot be a `what` ("instance name", "coarse name"; "" when it
+// can): longer than kMaxNameBytes, or holding a control byte (it is printed
+// and drawn).
+std::string label_error(const std::string& name, const std::string& what) {
   if (name.size() > PrototypeStore::kMaxNameBytes)
-    return "instance name of " + std::to_string(name.size()) + " bytes, at most " +
+    return what + " of " + std::to_string(name.size()) + " bytes, at most " +
            std::to_string(PrototypeStore::kMaxNameBytes) + " are allowed";
   for (unsigned char c : name)
     if (c < 0x20 || c == 0x7f) {
       char hex[8];
       std::snprintf(hex, sizeof hex, "0x%02x", c);
-      return "instance name '" + util::printable(name) + "' holds the control character " + hex;
+      return what + " '" + util::printable(name) + "' holds the control character " + hex;
     }
   return "";
+}
+
+// Why `name` cannot be an instance name: empty, or label_error's rules.
+std::string name_error(const std::string& name) {
+  return name.empty() ? "empty instance name" : label_error(name, "instance name");
 }
 
 // The store file's bytes: a regular file (a FIFO would block the read) of
@@ -165,6 +170,9 @@ void PrototypeStore::rename(const std::string& from, const std::string& to) {
 const StoreInstance& PrototypeStore::enroll(const std::string& name, int coarse, const std::string& coarse_name,
                                             const std::vector<float>& v) {
   if (const std::string why = name_error(name); !why.empty()) throw StoreError("enroll: " + why);
+  // The coarse name comes from the model's class names: refused here, not when the store is next loaded.
+  if (const std::string why = label_error(coarse_name, "coarse name"); !why.empty())
+    throw StoreError("enroll '" + name + "': " + why);
   if (v.empty() || !all_finite(v)) throw StoreError("enroll '" + name + "': empty or non-finite feature vector");
   if (static_cast<int64_t>(v.size()) > kMaxDim)
     throw StoreError("enroll '" + name + "': vector of length " + std::to_string(v.size()) + ", at most " +
@@ -291,6 +299,7 @@ PrototypeStore PrototypeStore::load(const std::string& path) {
       i.coarse = static_cast<int>(integer("coarse", "coarse class", 0, INT_MAX));
       i.count = integer("count", "count", 1, kMaxCount);
       i.coarse_name = e.value("coarse_name", "");
+      if (const std::string bad = label_error(i.coarse_name, "coarse name"); !bad.empty()) fail(who + ": " + bad);
       i.enrolled = e.value("enrolled", "");
       i.updated = e.value("updated", "");
       if (!fines.insert(i.fine).second) fail(who + ": fine id " + std::to_string(i.fine) + " repeated");

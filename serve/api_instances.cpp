@@ -5,6 +5,7 @@
 
 #include "serve/json_errors.h"
 #include "serve/names.h"
+#include "serve/request_fields.h"
 #include "serve/routes.h"
 
 namespace auxft::serve {
@@ -34,10 +35,7 @@ void add_instance_routes(httplib::Server& svr, ServerContext& ctx) {
   svr.Post(R"(/api/instances/([^/]+)/rename)", guarded([&ctx](const httplib::Request& req, httplib::Response& res) {
     require_token(ctx, req);
     const std::string from = req.matches[1];
-    const json j = json::parse(req.body, nullptr, false);
-    if (j.is_discarded() || !j.is_object() || !j.contains("to") || !j["to"].is_string())
-      throw ApiError(400, "body: expected a JSON object {\"to\": \"new name\"}");
-    const std::string to = j["to"].get<std::string>();
+    const std::string to = rename_target_from_json(req.body);
     check_name(to, "to");
     ctx.engine.rename(from, to);
     send_json(res, 200, {{"renamed", from}, {"to", to}});

@@ -7,6 +7,7 @@
 
 #include "export/predict_input.h"
 #include "serve/json_errors.h"
+#include "util/sha256.h"
 
 namespace auxft::serve {
 namespace {
@@ -24,7 +25,8 @@ pz::PrototypeStore load_store(const std::string& path) {
 
 }  // namespace
 
-Engine::Engine(const EngineOptions& opt) : opt_(opt), model_(exporting::load_detector(opt.model)) {
+Engine::Engine(const EngineOptions& opt)
+    : opt_(opt), model_(exporting::load_detector(opt.model)), model_sha256_(util::sha256_file(model_->path())) {
   pz::PrototypeStore store = load_store(opt.store);
   const bool stored = !store.instances.empty();
   std::string kind = opt.features;
@@ -52,7 +54,7 @@ pz::FeatureOptions Engine::feature_options() const {
 void Engine::adopt(pz::PrototypeStore written) {
   personalizer_.reset();  // it refers to store_
   store_ = std::move(written);
-  personalizer_ = std::make_unique<pz::Personalizer>(*model_, feature_options(), store_, opt_.imgsz);
+  personalizer_ = std::make_unique<pz::Personalizer>(*model_, model_sha256_, feature_options(), store_, opt_.imgsz);
 }
 
 pz::PrototypeStore Engine::update(const std::function<void(pz::PrototypeStore&)>& change) {
@@ -89,7 +91,7 @@ pz::StoreInstance Engine::enroll(const cv::Mat& bgr, const pz::PixelBox& box, co
                               ", not " + model_->names().at(static_cast<size_t>(*coarse)));
     const std::optional<int> cls = coarse ? coarse : old ? std::optional<int>(old->coarse) : std::nullopt;
     const auto tf = Clock::now();
-    pz::Personalizer p(*model_, feature_options(), s, opt_.imgsz);
+    pz::Personalizer p(*model_, model_sha256_, feature_options(), s, opt_.imgsz);
     const exporting::NetworkInput in = exporting::prepare_input(bgr, p.input_options());
     try {
       added = p.enroll(in, box, name, cls);

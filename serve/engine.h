@@ -79,6 +79,9 @@ class Engine {
   EngineOptions opt_;
   mutable std::mutex mutex_;
   std::unique_ptr<exporting::Detector> model_;
+  // The model file's sha256, hashed once here: every Personalizer (per enrol
+  // and per store change) checks the store against it.
+  std::string model_sha256_;
   personalize::FeatureKind kind_ = personalize::FeatureKind::auxft;
   personalize::PoolMode pool_ = personalize::PoolMode::mean;
   std::string features_name_;

@@ -16,8 +16,8 @@
 #include "personalize/store.h"
 #include "serve/json_errors.h"
 #include "serve/page.h"
+#include "serve/request_fields.h"
 #include "serve/routes.h"
-#include "serve/upload_image.h"
 
 namespace auxft::serve {
 namespace {
@@ -184,14 +184,7 @@ void require_token(const ServerContext& ctx, const httplib::Request& req) {
 
 cv::Mat uploaded_image(const ServerContext& ctx, const httplib::Request& req, double& decode_ms) {
   const auto t0 = Clock::now();
-  cv::Mat img;
-  if (req.is_multipart_form_data()) {
-    if (!req.has_file("image")) throw ApiError(400, "image: the multipart form has no file field 'image'");
-    const httplib::MultipartFormData part = req.get_file_value("image");
-    img = decode_upload(part.content, ctx.opt.max_pixels);
-  } else {
-    img = decode_upload(req.body, ctx.opt.max_pixels);
-  }
+  cv::Mat img = image_from_request(req, ctx.opt.max_pixels);
   decode_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   return img;
 }

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <numeric>
 
+#include "train/iou_match.h"
+
 namespace auxft::train {
 namespace {
 
@@ -51,33 +53,10 @@ std::vector<std::array<bool, kIouThresholds>> match_predictions(const std::vecto
   for (size_t l = 0; l < labels.size(); ++l)
     for (size_t d = 0; d < preds.size(); ++d)
       if (labels[l].cls == preds[d].cls) iou[l * preds.size() + d] = box_iou(labels[l].box, preds[d].box);
-  for (int t = 0; t < kIouThresholds; ++t) {
-    const double tau = iou_thresholds()[t];
-    struct Pair { size_t label, det; double iou; };
-    std::vector<Pair> pairs;
-    for (size_t l = 0; l < labels.size(); ++l)
-      for (size_t d = 0; d < preds.size(); ++d)
-        if (iou[l * preds.size() + d] >= tau) pairs.push_back({l, d, iou[l * preds.size() + d]});
-    if (pairs.empty()) continue;
-    // Descending IoU (stable: equal IoUs keep (label, det) order, as np.argsort on distinct values).
-    std::stable_sort(pairs.begin(), pairs.end(), [](const Pair& a, const Pair& b) { return a.iou > b.iou; });
-    // First pair per detection (its best label), then ordered by detection index.
-    std::vector<Pair> per_det;
-    std::vector<bool> det_seen(preds.size(), false);
-    for (const Pair& p : pairs)
-      if (!det_seen[p.det]) {
-        det_seen[p.det] = true;
-        per_det.push_back(p);
-      }
-    std::sort(per_det.begin(), per_det.end(), [](const Pair& a, const Pair& b) { return a.det < b.det; });
-    // First pair per label: its lowest-index detection.
-    std::vector<bool> label_seen(labels.size(), false);
-    for (const Pair& p : per_det)
-      if (!label_seen[p.label]) {
-        label_seen[p.label] = true;
-        tp[p.det][t] = true;
-      }
-  }
+  for (int t = 0; t < kIouThresholds; ++t)
+    for (const IouMatch& m :
+         match_by_iou(iou, labels.size(), preds.size(), iou_thresholds()[t], IouCut::kAtLeast, LabelPick::kLowestDetection))
+      tp[m.det][t] = true;
   return tp;
 }
 

@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "train/plot_canvas.h"
+#include "util/printable.h"
 
 namespace auxft::train {
 namespace {
@@ -32,7 +33,8 @@ cv::Mat tile_image(const Tensor& images, int64_t i, int width, int height) {
 }
 
 std::string label_text(const DrawnBox& b, const std::vector<std::string>& names) {
-  std::string name = b.cls >= 0 && b.cls < static_cast<int64_t>(names.size()) ? names[b.cls] : std::to_string(b.cls);
+  std::string name =
+      b.cls >= 0 && b.cls < static_cast<int64_t>(names.size()) ? util::printable(names[b.cls]) : std::to_string(b.cls);
   if (b.conf < 0) return name;
   char buf[32];
   std::snprintf(buf, sizeof buf, " %.2f", b.conf);
@@ -99,7 +101,7 @@ cv::Mat batch_mosaic(const Tensor& batch, const std::vector<std::vector<DrawnBox
     LabelPlacer placer(tile);
     int base = 0;
     if (i < static_cast<int64_t>(paths.size()) && !paths[i].empty()) {  // the file name, as ultralytics: 40 characters
-      const std::string name = std::filesystem::path(paths[i]).filename().string().substr(0, 40);
+      const std::string name = util::printable(std::filesystem::path(paths[i]).filename().string().substr(0, 40));
       const cv::Size ts = cv::getTextSize(name, plotting::kFont, font, 1, &base);
       const cv::Rect r(tile.x + 2, tile.y + 2, std::min(ts.width + 6, tile.width - 4), ts.height + base + 6);
       placer.reserve(r);

@@ -7,6 +7,7 @@
 #include <cstdio>
 
 #include "train/plot_canvas.h"
+#include "util/printable.h"
 
 namespace auxft::train {
 namespace {
@@ -33,7 +34,8 @@ void plot_confusion_matrix(const std::filesystem::path& png, const ConfusionMatr
                            const std::vector<std::string>& names, bool normalize) {
   const int n = static_cast<int>(m.nc()) + 1;
   std::vector<std::string> ticks;
-  for (int i = 0; i + 1 < n; ++i) ticks.push_back(i < static_cast<int>(names.size()) ? names[i] : "class" + std::to_string(i));
+  for (int i = 0; i + 1 < n; ++i)
+    ticks.push_back(i < static_cast<int>(names.size()) ? util::printable(names[i]) : "class" + std::to_string(i));
   ticks.push_back("background");
   const double font = n <= 30 ? 0.5 : 0.35;
   int base = 0, label_w = 0;

@@ -8,6 +8,7 @@
 #include "data/yolo_dataset.h"
 #include "train/plot_batches.h"
 #include "train/plot_canvas.h"
+#include "util/printable.h"
 
 namespace auxft::train {
 namespace {
@@ -40,7 +41,7 @@ void class_histogram(cv::Mat& img, const cv::Rect& panel, const std::vector<data
     const cv::Point p0 = ax.to_px(c - 0.4, 0), p1 = ax.to_px(c + 0.4, counts[c]);
     cv::rectangle(img, cv::Rect(p0, p1), palette_color(c), cv::FILLED);
     if (nc <= 30) {
-      const std::string name = c < static_cast<int64_t>(names.size()) ? names[c] : std::to_string(c);
+      const std::string name = c < static_cast<int64_t>(names.size()) ? util::printable(names[c]) : std::to_string(c);
       int base = 0;
       const int w = cv::getTextSize(name, plotting::kFont, 0.4, 1, &base).width;
       plotting::put_vertical(img, name.substr(0, 14), ax.to_px(c, 0).x, ax.frame.y + ax.frame.height + 28 + std::min(w, 100) / 2, 0.4);

@@ -35,6 +35,7 @@ OptionCheck positive() { return check_of(OptionCheck::kPositive); }
 OptionCheck thread_count() { return check_of(OptionCheck::kThreadCount); }
 OptionCheck range(double lo, double hi) { return check_of(OptionCheck::kRange, lo, hi); }
 OptionCheck at_least(double lo) { return check_of(OptionCheck::kAtLeast, lo); }
+OptionCheck any_uint64() { return check_of(OptionCheck::kUnsigned); }
 OptionCheck finite(double min, bool min_allowed, double max = INFINITY) {
   return check_of(OptionCheck::kFinite, min, max, min_allowed);
 }
@@ -111,7 +112,11 @@ std::string spoken(const char* member) {
 void check_finite(const TrainOptionInfo& info, double v) {
   const OptionCheck& c = info.check;
   const bool above_min = c.min_allowed ? v >= c.min : v > c.min;
-  if (std::isfinite(v) && above_min && v <= c.max) return;
+  if (std::isfinite(v) && above_min && v <= c.max) {
+    if (v <= c.limit) return;
+    throw std::invalid_argument("train: --" + std::string(info.cli) + " must be <= " + shortest(c.limit) + ", got " +
+                                shortest(v));
+  }
   const std::string want =
       std::isfinite(c.max) ? (c.min_allowed ? "in [" : "in (") + shortest(c.min) + ", " + shortest(c.max) + "]"
                            : std::string("a finite number ") + (c.min_allowed ? ">= " : "> ") + shortest(c.min);
@@ -218,9 +223,12 @@ const std::vector<TrainOptionInfo>& train_option_table() {
 }
 
 std::string integer_rule_error(const OptionCheck& c, int64_t v) {
+  const bool over_limit = std::isfinite(c.limit) && v > static_cast<int64_t>(c.limit);
+  const std::string limit_rule = over_limit ? "must be <= " + std::to_string(static_cast<int64_t>(c.limit)) : "";
   switch (c.kind) {
-    case OptionCheck::kPositive: return v >= 1 ? "" : "must be >= 1";
-    case OptionCheck::kAtLeast: return v >= static_cast<int64_t>(c.min) ? "" : "must be >= " + shortest(c.min);
+    case OptionCheck::kPositive: return v >= 1 ? limit_rule : "must be >= 1";
+    case OptionCheck::kAtLeast:
+      return v >= static_cast<int64_t>(c.min) ? limit_rule : "must be >= " + shortest(c.min);
     case OptionCheck::kRange:
       return v >= static_cast<int64_t>(c.min) && v <= static_cast<int64_t>(c.max)
                  ? ""
@@ -243,6 +251,7 @@ void check_options(const TrainOptions& o) {
         break;
       }
       case OptionCheck::kExistingFile:  // the CLI checks; the readers name a missing file (DataYaml, Checkpoint)
+      case OptionCheck::kUnsigned:      // every uint64_t is one; the CLI refuses what does not parse as one
       case OptionCheck::kNone: break;
     }
   }

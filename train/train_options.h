@@ -40,11 +40,22 @@ enum OptionFlag : unsigned {
 
 // The value an option accepts. kFinite and kChoices are checked by train()
 // too (check_options); the others only by the CLI.
+// kUnsigned: any 64-bit unsigned integer (the CLI refuses "-1", which would wrap).
 struct OptionCheck {
-  enum Kind { kNone, kExistingFile, kRange, kPositive, kAtLeast, kThreadCount, kFinite, kChoices } kind = kNone;
+  enum Kind { kNone, kExistingFile, kRange, kPositive, kAtLeast, kThreadCount, kFinite, kChoices, kUnsigned } kind =
+      kNone;
   double min = 0, max = INFINITY;  // kRange, kAtLeast, kFinite
   bool min_allowed = true;         // kFinite: min itself is allowed
+  // kPositive, kAtLeast, kFinite: the largest value a real run could use
+  // (issue 15); above it is a typo or hostile input, refused up front with
+  // "must be <= limit" before it sizes a loop or an allocation.
+  double limit = INFINITY;
   std::vector<std::string> choices;
+  OptionCheck up_to(double l) const {
+    OptionCheck c = *this;
+    c.limit = l;
+    return c;
+  }
 };
 
 using OptionField = std::variant<std::string TrainOptions::*, bool TrainOptions::*, int64_t TrainOptions::*,

@@ -18,7 +18,9 @@ class RunLock {
   // Locks `dir` (which must exist) without waiting. When another process holds
   // it, throws std::runtime_error "<what> <dir> is in use by pid <P> (lock file
   // <dir>/.auxft.lock)"; `what` names the folder's role ("run dir", "oracle
-  // cache", "output folder"). Other failures throw naming the lock file.
+  // cache", "output folder"). A lock file that cannot be created or written
+  // (a read-only or full disk) throws util/write_error.h's "<errno text>
+  // writing <dir>/.auxft.lock"; a failed flock names the lock file too.
   static RunLock acquire(const std::filesystem::path& dir, const std::string& what);
 
   RunLock(RunLock&& other) noexcept : fd_(other.fd_), file_(std::move(other.file_)) { other.fd_ = -1; }

@@ -2,6 +2,7 @@
 #include "core/kernels/gemm.h"
 
 #include "core/kernels/gemm_f32_avx512.h"
+#include "core/kernels/parallel_team.h"
 
 #include <omp.h>
 
@@ -12,7 +13,9 @@
 // Eigen's packet code (a false positive in the headers, not here); keep it
 // from failing -Werror builds.
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // a gcc-only warning group: clang would warn that it is unknown
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <Eigen/Core>
 
 namespace auxft {
@@ -104,22 +107,20 @@ void gemm_split(const Block& block, bool ta, bool tb, int64_t M, int64_t N, int6
   const bool split_cols = cost_cols != cost_rows ? cost_cols < cost_rows : N >= M;
   const int64_t len = split_cols ? N : M;
   const int64_t nt = split_cols ? nt_cols : nt_rows;
-#pragma omp parallel num_threads(static_cast<int>(nt))
-  {
-    const int64_t t = omp_get_thread_num(), n_team = omp_get_num_threads();
+  // The blocks allocate (pack buffers, Eigen's blocking): parallel_team forwards a bad_alloc.
+  parallel_team(static_cast<int>(nt), [&](int64_t t, int64_t n_team) {
     const int64_t lo = split_point(len, t, n_team), hi = split_point(len, t + 1, n_team);
-    if (hi > lo) {
-      if (split_cols) {
-        // Columns [lo, hi) of op(B) and C.
-        const T* b = tb ? B + lo * ldb : B + lo;
-        block(ta, tb, M, hi - lo, K, alpha, A, lda, b, ldb, beta, C + lo, ldc);
-      } else {
-        // Rows [lo, hi) of op(A) and C.
-        const T* a = ta ? A + lo : A + lo * lda;
-        block(ta, tb, hi - lo, N, K, alpha, a, lda, B, ldb, beta, C + lo * ldc, ldc);
-      }
+    if (hi <= lo) return;
+    if (split_cols) {
+      // Columns [lo, hi) of op(B) and C.
+      const T* b = tb ? B + lo * ldb : B + lo;
+      block(ta, tb, M, hi - lo, K, alpha, A, lda, b, ldb, beta, C + lo, ldc);
+    } else {
+      // Rows [lo, hi) of op(A) and C.
+      const T* a = ta ? A + lo : A + lo * lda;
+      block(ta, tb, hi - lo, N, K, alpha, a, lda, B, ldb, beta, C + lo * ldc, ldc);
     }
-  }
+  });
 }
 
 // automatic: our kernel, except for products with K <= 32 and M <= 16 (the

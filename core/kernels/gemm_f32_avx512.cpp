@@ -10,7 +10,9 @@
 // and then warn -Wmaybe-uninitialized about it (a false positive in the
 // headers): keep it from failing -Werror builds.
 #pragma GCC diagnostic push
+#if !defined(__clang__)  // a gcc-only warning group: clang would warn that it is unknown
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <immintrin.h>
 
 #include <algorithm>

@@ -1,6 +1,6 @@
 // gemm_row_pointers (see gemm_row_pointers.h). Compiled with -ffp-contract=fast
-// (core/CMakeLists.txt): `acc += a * b` must become one FMA, which ISO C++
-// mode (-std=c++20) otherwise forbids for these vector types.
+// (gcc) or =on (clang) (core/CMakeLists.txt): `acc += a * b` must become one
+// FMA, which ISO C++ mode (-std=c++20) otherwise forbids for these vector types.
 #include "core/kernels/gemm_row_pointers.h"
 
 #include <algorithm>

@@ -10,7 +10,7 @@ endfunction()
 # Tests of the auxft CLI (label: apps): they run the built binary as a child
 # process and check its exit status (never a signal) and its messages.
 file(GLOB APPS_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
-list(FILTER APPS_TEST_SOURCES EXCLUDE REGEX "/disk_full_test\\.cpp$")  # its own binary below (label disk)
+list(FILTER APPS_TEST_SOURCES EXCLUDE REGEX "/disk_full_[a-z_]*test\\.cpp$")  # its own binary below (label disk)
 list(FILTER APPS_TEST_SOURCES EXCLUDE REGEX "/kill_[a-z_]*_test\\.cpp$")  # its own binary below (label kill)
 if(APPS_TEST_SOURCES AND TARGET auxft)
   add_executable(cli_tests ${APPS_TEST_SOURCES})
@@ -38,9 +38,9 @@ endif()
 # issue 15 item 5: every writer on a full and on a read-only tmpfs (label: disk;
 # skipped without mount rights; about a minute).
 if(TARGET auxft)
-  add_executable(disk_tests ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_test.cpp)
+  add_executable(disk_tests ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_train_test.cpp)
   target_link_libraries(disk_tests PRIVATE auxft_data auxft_nn auxft_gradcheck GTest::gtest_main)  # gradcheck: tests/support/reference.cpp
-  find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc)
+  find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc videoio)  # videoio: the detect video test
   target_link_libraries(disk_tests PRIVATE ${OpenCV_LIBS})
   target_compile_definitions(disk_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
   target_include_directories(disk_tests PRIVATE ${PROJECT_SOURCE_DIR})
@@ -49,8 +49,9 @@ if(TARGET auxft)
   auxft_label_discovered_tests(disk_tests "apps;disk")
 endif()
 
-# issue 15 item 4: auxft train, personalize enroll and export SIGKILLed at random
-# instants and at their renames (label: kill; about 30 s on 2 cores).
+# issue 15 item 4: auxft train, personalize enroll, export, cache-oracle and data
+# openimages SIGKILLed at random instants (and at their renames) (label: kill;
+# about 2 minutes of one core, ~70 s wall with ctest -j2 on 2 busy cores).
 if(TARGET auxft)
   file(GLOB KILL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kill_*_test.cpp)
   add_executable(kill_tests ${KILL_TEST_SOURCES})

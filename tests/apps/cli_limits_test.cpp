@@ -135,6 +135,69 @@ TEST(CliLimits, EveryRealOptionRefusesOutOfRangeNanAndInf) {
   }
 }
 
+// `auxft train` (and finetune-head) bind the rows of train/train_options.def:
+// each number option's row has a lower and an upper rule (issue 15), and the
+// text is read strictly (CLI11 let "100000000000000000000" through as --batch,
+// and "-1" wrap to a huge --seed).
+struct TrainCase {
+  const char* option;
+  const char* value;
+  const char* message;  // after "--option: "
+};
+
+TEST(CliLimits, EveryTrainNumberOptionIsBoundedAtParseTime) {
+  const std::vector<TrainCase> cases = {
+      {"imgsz", "31", "must be in [32, 4096], got 31"},
+      {"imgsz", "100000000000000000000", "must be in [32, 4096], got 100000000000000000000"},
+      {"epochs", "0", "must be >= 1, got 0"},
+      {"epochs", "100001", "must be <= 100000, got 100001"},
+      {"epochs", "1e12", "not an integer: 1e12"},
+      {"batch", "0", "must be >= 1, got 0"},
+      {"batch", "-1", "must be >= 1, got -1"},
+      {"batch", "4097", "must be <= 4096, got 4097"},
+      {"batch", "100000000000000000000", "must be <= 4096, got 100000000000000000000"},
+      {"batch", "-100000000000000000000", "must be >= 1, got -100000000000000000000"},
+      {"batch", "nan", "not an integer: nan"},
+      {"batch", "2.5", "not an integer: 2.5"},
+      {"workers", "-1", "-1 is out of range: must be between 0 and 256"},
+      {"workers", "100000", "100000 is out of range: must be between 0 and 256"},
+      {"warmup-iters", "-1", "must be >= 0, got -1"},
+      {"warmup-iters", "1000000001", "must be <= 1000000000, got 1000000001"},
+      {"max-batches", "1000000001", "must be <= 1000000000, got 1000000001"},
+      {"val-period", "0", "must be >= 1, got 0"},
+      {"val-period", "100001", "must be <= 100000, got 100001"},
+      {"patience", "100001", "must be <= 100000, got 100001"},
+      {"save-period", "-2", "must be >= -1, got -2"},
+      {"save-period", "100001", "must be <= 100000, got 100001"},
+      {"seed", "-1", "must be an integer in [0, 18446744073709551615], got -1"},
+      {"seed", "18446744073709551616", "must be an integer in [0, 18446744073709551615], got 18446744073709551616"},
+      {"seed", "abc", "must be an integer in [0, 18446744073709551615], got abc"},
+      {"lr", "0", "must be > 0, got 0"},
+      {"lr", "-1", "must be > 0, got -1"},
+      {"lr", "10.5", "must be <= 10, got 10.5"},
+      {"lr", "1e12", "must be <= 10, got 1e12"},
+      {"lr", "nan", "not a finite number: nan"},
+      {"lr", "inf", "not a finite number: inf"},
+      {"lr", "high", "not a finite number: high"},
+      {"weight-decay", "-1", "must be >= 0, got -1"},
+      {"weight-decay", "2", "must be <= 1, got 2"},
+      {"grad-clip", "1e12", "must be <= 100000, got 1e12"},
+      {"val-iou", "1.5", "must be <= 1, got 1.5"},
+      {"mosaic", "nan", "not a finite number: nan"},
+      {"ddp-bucket-mb", "0", "must be > 0, got 0"},
+      {"ddp-bucket-mb", "5000", "must be <= 4096, got 5000"},
+  };
+  for (const TrainCase& c : cases) {
+    const std::string opt = std::string("--") + c.option;
+    expect_refused({"train", "--data", env().f, opt, c.value}, opt + ": " + c.message);
+  }
+  // The ultralytics key=value form is rewritten into the options above (apps/kv_args.h).
+  expect_refused({"train", "data=" + env().f, "batch=5000"}, "--batch: must be <= 4096, got 5000");
+  // finetune-head binds the same rows.
+  expect_refused({"finetune-head", "--data", env().f, "--weights", env().f, "--epochs", "100001"},
+                 "--epochs: must be <= 100000, got 100001");
+}
+
 TEST(CliLimits, CommaListsNameTheBadItem) {
   expect_refused(with("data core50", "--shots", "1,0"), "--shots: '1,0': 0 is out of range: must be between 1 and 1000");
   expect_refused(with("data core50", "--shots", "1,x"), "--shots: '1,x': 'x' is not an integer");

@@ -14,14 +14,13 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <string>
 #include <vector>
 
-#include "nn/checkpoint.h"
-#include "nn/safetensors.h"
 #include "nn/yolo/yolov8.h"
 #include "nn/yolo/yolov8_io.h"
-#include "tests/apps/cli_run.h"
+#include "tests/apps/disk_full_support.h"
 #include "tests/support/reference.h"
 #include "tests/support/small_fs.h"
 #include "tests/support/temp_dirs.h"
@@ -29,89 +28,7 @@
 namespace {
 
 namespace fs = std::filesystem;
-using auxft::testing::CliRun;
-using auxft::testing::read_bytes;
-using auxft::testing::run_cli;
-using auxft::testing::SmallFs;
-using auxft::testing::temp_files_under;
-using Snapshot = std::map<std::string, std::string>;  // relative path -> bytes
-
-constexpr const char* kFull = "no space left on device writing ";
-constexpr const char* kReadOnly = "read-only file system writing ";
-
-// Inputs shared by the tests (outside the small filesystems): a tiny random
-// YOLOv8n with 2 classes, two 64x64 images with one box each, their data.yaml.
-struct Inputs {
-  fs::path dir, weights, image, yaml;
-};
-
-const Inputs& inputs() {
-  static const Inputs in = [] {
-    Inputs w;
-    w.dir = auxft::testing::process_temp_dir("auxft_disk_full");
-    w.weights = w.dir / "tiny.safetensors";
-    auxft::nn::YoloV8 m({'n', 2, 0, true});
-    auxft::nn::save_weights(m, w.weights.string(), auxft::nn::yolov8_metadata(m));
-    fs::create_directories(w.dir / "data" / "images");
-    fs::create_directories(w.dir / "data" / "labels");
-    for (int i = 0; i < 2; ++i) {
-      cv::Mat img(64, 64, CV_8UC3, cv::Scalar(90, 100, 110));
-      cv::rectangle(img, cv::Point(16, 16), cv::Point(48, 48), cv::Scalar(200 * i, 60, 200 - 150 * i), -1);
-      cv::imwrite((w.dir / "data" / "images" / ("im" + std::to_string(i) + ".png")).string(), img);
-      std::ofstream(w.dir / "data" / "labels" / ("im" + std::to_string(i) + ".txt")) << i << " 0.5 0.5 0.5 0.5\n";
-    }
-    w.image = w.dir / "data" / "images" / "im0.png";
-    w.yaml = w.dir / "data" / "data.yaml";
-    std::ofstream(w.yaml) << "path: " << (w.dir / "data").string() << "\ntrain: images\nval: images\nnames:\n  0: a\n  1: b\n";
-    return w;
-  }();
-  return in;
-}
-
-Snapshot snapshot(const fs::path& root) {
-  Snapshot s;
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file() && e.path().filename() != "filler")
-      s[fs::relative(e.path(), root).string()] = read_bytes(e.path());
-  return s;
-}
-
-// The run failed cleanly, saying `why` about a file under `under`, and left
-// `root` exactly as `before` with no temp file.
-void expect_refused(const CliRun& r, const std::string& why, const fs::path& under, const fs::path& root,
-                    const Snapshot& before) {
-  EXPECT_FALSE(r.signalled) << "killed by signal " << r.signal << "\n" << r.output;
-  EXPECT_NE(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find(why + under.string()), std::string::npos) << "expected \"" << why << under.string()
-                                                                     << "...\" in:\n" << r.output;
-  EXPECT_EQ(r.output.find("bad_alloc"), std::string::npos) << r.output;
-  EXPECT_TRUE(temp_files_under(root).empty()) << temp_files_under(root).front();
-  const Snapshot after = snapshot(root);
-  EXPECT_EQ(after.size(), before.size());
-  for (const auto& [name, bytes] : before) {
-    auto it = after.find(name);
-    ASSERT_NE(it, after.end()) << name << " is gone";
-    EXPECT_TRUE(it->second == bytes) << name << " changed";
-  }
-}
-
-void expect_ok(const CliRun& r) {
-  ASSERT_FALSE(r.signalled) << r.output;
-  ASSERT_EQ(r.code, 0) << r.output;
-}
-
-// Runs `args` with room, then on a full and on a read-only `small`: both refused, outputs kept.
-void check_writer(SmallFs& small, const std::vector<std::string>& args, const fs::path& out) {
-  const fs::path& cwd = inputs().dir;
-  expect_ok(run_cli(args, cwd));
-  const Snapshot good = snapshot(small.dir());
-  ASSERT_FALSE(good.empty());
-  ASSERT_TRUE(small.fill_leaving(0));
-  expect_refused(run_cli(args, cwd), kFull, out, small.dir(), good);
-  small.remove_filler();
-  ASSERT_TRUE(small.set_read_only(true));
-  expect_refused(run_cli(args, cwd), kReadOnly, out, small.dir(), good);
-}
+using namespace auxft::testing::disk;  // inputs(), snapshot(), expect_refused(), SmallFs, run_cli, ...
 
 TEST(DiskFull, ExportSafetensorsAndOnnx) {
   const uintmax_t w = fs::file_size(inputs().weights);
@@ -205,47 +122,107 @@ TEST(DiskFull, DataSynthStopsNamingTheFile) {
   EXPECT_TRUE(temp_files_under(small.dir()).empty()) << temp_files_under(small.dir()).front();
 }
 
-// A 2-epoch training on a disk with room for one epoch's checkpoints but not
-// for the second's temp file: the run stops naming it, epoch 1's files load,
-// and after the disk grows `--resume` finishes the run.
-TEST(DiskFull, TrainStopsKeepsTheLastEpochAndResumes) {
-  const int64_t w = static_cast<int64_t>(fs::file_size(inputs().weights));
-  // Epoch 1: last_state (~4 w: model, 2 Adam slots, EMA) + last + best (w each) + ~1 MB of plots.
-  SmallFs small("auxft_disk_train", (15 * w / 2) / 1024);
+// The annotated video of `detect` (export/predict_source.cpp): VideoWriter
+// reports no write error, so the video is written to <stem>.tmp.<pid>.mp4,
+// read back and renamed. On a disk with room for half of it: refused naming
+// the .mp4, the earlier video byte for byte, and into a fresh folder no file
+// under the final name; no temp file either way.
+TEST(DiskFull, DetectVideoLeavesNoTornMp4) {
+  const fs::path video = inputs().dir / "clip.mp4";
+  {
+    cv::VideoWriter w(video.string(), cv::VideoWriter::fourcc('m', 'p', '4', 'v'), 10, cv::Size(160, 128));
+    if (!w.isOpened()) GTEST_SKIP() << "this OpenCV cannot write an mp4v video";
+    cv::Mat frame(128, 160, CV_8UC3);
+    for (int i = 0; i < 24; ++i) {
+      cv::randu(frame, 0, 255);  // noise: a video of some size
+      w.write(frame);
+    }
+  }
+  SmallFs small("auxft_disk_video", 8192);
   AUXFT_REQUIRE_SMALL_FS(small);
-  const fs::path run = small.dir() / "run";
-  const std::vector<std::string> args{"train", "--data", inputs().yaml.string(), "--no-distill", "--imgsz", "64",
-                                      "--epochs", "2", "--batch", "1", "--workers", "1", "--out", run.string(),
-                                      "--exist-ok"};
-  const CliRun r = run_cli(args, inputs().dir);
+  auto args = [&](const fs::path& out) {
+    return std::vector<std::string>{"detect", "--weights", inputs().weights.string(), "--source", video.string(),
+                                    "--imgsz", "64", "--out", out.string(), "--exist-ok", "--threads", "1"};
+  };
+  const fs::path out = small.dir() / "det", mp4 = out / "clip.mp4";
+  expect_ok(run_cli(args(out), inputs().dir));
+  cv::VideoCapture cap(mp4.string());
+  ASSERT_TRUE(cap.isOpened());
+  EXPECT_EQ(cap.get(cv::CAP_PROP_FRAME_COUNT), 24);
+  cap.release();
+  const int64_t half_kib = static_cast<int64_t>(fs::file_size(mp4) / 2048);
+  ASSERT_GT(half_kib, 16) << "the annotated video is too small to fill a disk halfway";
+  const Snapshot good = snapshot(small.dir());
+  ASSERT_TRUE(small.fill_leaving(half_kib));
+  expect_refused(run_cli(args(out), inputs().dir), kFull, mp4, small.dir(), good);
+  // Into a fresh folder: its per-frame labels are whole files; the video is not there at all.
+  const fs::path fresh = small.dir() / "det2";
+  const CliRun r = run_cli(args(fresh), inputs().dir);
   EXPECT_FALSE(r.signalled) << r.output;
-  ASSERT_NE(r.code, 0) << r.output;
-  EXPECT_NE(r.output.find(kFull + (run / "weights").string()), std::string::npos) << r.output;
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(kFull + (fresh / "clip.mp4").string()), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(fresh / "clip.mp4"));
   EXPECT_TRUE(temp_files_under(small.dir()).empty()) << temp_files_under(small.dir()).front();
-  const auto state = auxft::nn::TrainingState::load((run / "weights" / "last_state.safetensors").string());
-  EXPECT_EQ(state.meta.epoch, auxft::nn::Checkpoint::load((run / "weights" / "last.safetensors").string()).meta.epoch);
-  const std::string csv = read_bytes(run / "results.csv");
-  EXPECT_LE(std::count(csv.begin(), csv.end(), '\n'), 3) << csv;  // header + at most the 2 epochs
-
-  ASSERT_TRUE(small.resize(16 * w / 1024));
-  const CliRun resumed = run_cli({"train", "--resume", run.string(), "--workers", "1"}, inputs().dir);
-  expect_ok(resumed);
-  const std::string csv2 = read_bytes(run / "results.csv");
-  EXPECT_EQ(std::count(csv2.begin(), csv2.end(), '\n'), 3) << csv2;
+  EXPECT_EQ(r.output.find(kFull), r.output.rfind(kFull)) << "said more than once:\n" << r.output;
+  small.remove_filler();
+  fs::remove_all(fresh);
+  ASSERT_TRUE(small.set_read_only(true));
+  expect_refused(run_cli(args(out), inputs().dir), kReadOnly, out, small.dir(), good);
 }
 
-// The run folder on a read-only disk: refused naming the folder, nothing
-// written (the trainer's create_directories once said "filesystem error:
-// cannot create directories: Read-only file system [P]").
-TEST(DiskFull, TrainIntoAReadOnlyFolder) {
-  SmallFs small("auxft_disk_train_ro", 256);
+// `auxft data openimages` (datasets/openimages.cpp) on a disk that fills in
+// the middle of the import: refused naming a file of the output, every file
+// already there whole (as the import with room wrote it), no temp file; with
+// room again the same command finishes it as the import with room. A rerun of
+// a complete import writes nothing, so it succeeds on a read-only disk; a new
+// import there is refused naming its folder.
+TEST(DiskFull, DataOpenImagesStopsWholeAndResumes) {
+  const fs::path src = inputs().dir / "oi", remap = inputs().dir / "oi_remap.csv";
+  fs::create_directories(src / "validation");
+  std::ofstream(src / "oidv6-class-descriptions.csv") << "LabelName,DisplayName\n/m/mug,Mug\n";
+  std::ofstream(remap) << "openimages_display_name,target_class,target_id\nMug,mug,0\n";
+  std::ofstream csv(src / "validation-annotations-bbox.csv");
+  csv << "ImageID,Source,LabelName,Confidence,XMin,XMax,YMin,YMax,IsOccluded,IsTruncated,IsGroupOf,IsDepiction,IsInside\n";
+  cv::Mat img(96, 128, CV_8UC3);
+  for (int i = 0; i < 40; ++i) {
+    const std::string id = "bbbb0000000000" + std::to_string(10 + i);
+    csv << id << ",xclick,/m/mug,1,0.1,0.6,0.2,0.7,0,0,0,0,0\n";
+    cv::randu(img, 0, 255);  // noise: ~20 KB a JPEG
+    ASSERT_TRUE(cv::imwrite((src / "validation" / (id + ".jpg")).string(), img));
+  }
+  csv.close();
+  SmallFs small("auxft_disk_openimages", 4096);
   AUXFT_REQUIRE_SMALL_FS(small);
+  auto args = [&](const fs::path& out) {
+    return std::vector<std::string>{"data", "openimages", "--src", src.string(), "--out", out.string(),
+                                    "--remap", remap.string(), "--mode", "copy", "--quiet"};
+  };
+  const fs::path good_out = small.dir() / "good", out = small.dir() / "cut";
+  expect_ok(run_cli(args(good_out), inputs().dir));
+  const Snapshot good = snapshot(good_out);
+  ASSERT_EQ(good.size(), 82u);  // 40 images, 40 labels, data.yaml, the manifest
+  ASSERT_TRUE(small.fill_leaving(static_cast<int64_t>(fs::file_size(good_out / "val/images/bbbb000000000030.jpg") / 1024 * 15)));
+  const CliRun r = run_cli(args(out), inputs().dir);
+  EXPECT_FALSE(r.signalled) << r.output;
+  EXPECT_NE(r.code, 0) << r.output;
+  EXPECT_NE(r.output.find(kFull + out.string() + "/"), std::string::npos) << r.output;
+  EXPECT_TRUE(temp_files_under(small.dir()).empty()) << temp_files_under(small.dir()).front();
+  const Snapshot cut = snapshot(out);
+  EXPECT_LT(cut.size(), good.size());
+  EXPECT_GT(cut.count("val/images/bbbb000000000010.jpg"), 0u) << "the disk filled before the first image";
+  for (const auto& [name, bytes] : cut)
+    if (name != ".auxft-openimages.json") EXPECT_TRUE(good.count(name) && good.at(name) == bytes) << name << " is torn";
+  small.remove_filler();
+  expect_ok(run_cli(args(out), inputs().dir));
+  Snapshot resumed = snapshot(out), want = good;
+  resumed.erase("data.yaml");  // names its own folder
+  want.erase("data.yaml");
+  EXPECT_EQ(resumed, want);
   ASSERT_TRUE(small.set_read_only(true));
-  const fs::path run = small.dir() / "run";
-  const CliRun r = run_cli({"train", "--data", inputs().yaml.string(), "--no-distill", "--imgsz", "64", "--epochs",
-                            "1", "--batch", "1", "--workers", "1", "--out", run.string()},
-                           inputs().dir);
-  expect_refused(r, kReadOnly, run, small.dir(), {});
+  expect_ok(run_cli(args(good_out), inputs().dir));
+  EXPECT_EQ(snapshot(good_out), good);
+  expect_refused(run_cli(args(small.dir() / "new"), inputs().dir), kReadOnly, small.dir() / "new", small.dir(),
+                 snapshot(small.dir()));
 }
 
 }  // namespace

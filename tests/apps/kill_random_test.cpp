@@ -24,6 +24,7 @@
 #include "nn/checkpoint.h"
 #include "nn/safetensors.h"
 #include "tests/apps/cli_child.h"
+#include "tests/support/checkpoint_compare.h"
 #include "tests/support/temp_dirs.h"
 
 namespace {
@@ -31,6 +32,7 @@ namespace {
 namespace fs = std::filesystem;
 using namespace auxft;
 using auxft::testing::CliChild;
+using auxft::testing::expect_same_tensors;
 
 // Six 64x64 images, one filled square or circle each; train = val.
 std::string tiny_dataset(const fs::path& dir) {
@@ -106,16 +108,6 @@ std::vector<std::string> temp_files(const fs::path& run) {
       for (const auto& e : fs::directory_iterator(d))
         if (e.path().filename().string().find(".tmp.") != std::string::npos) found.push_back(e.path().string());
   return found;
-}
-
-void expect_same_tensors(const fs::path& a, const fs::path& b) {
-  const nn::SafetensorsFile fa = nn::read_safetensors(a.string(), DType::f64);
-  const nn::SafetensorsFile fb = nn::read_safetensors(b.string(), DType::f64);
-  ASSERT_EQ(fa.tensors.size(), fb.tensors.size()) << a << " vs " << b;
-  for (size_t i = 0; i < fa.tensors.size(); ++i) {
-    ASSERT_EQ(fa.tensors[i].first, fb.tensors[i].first);
-    ASSERT_EQ(fa.tensors[i].second.to_vector(), fb.tensors[i].second.to_vector()) << fa.tensors[i].first << " in " << b;
-  }
 }
 
 // The last line the child printed (progress bars end lines with '\r').

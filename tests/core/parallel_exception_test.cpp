@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "core/kernels/parallel.h"
+#include "core/kernels/parallel_team.h"
 
 namespace {
 
@@ -39,6 +40,22 @@ TEST(ParallelException, ParallelItemsRethrowsTheFirstException) {
   } catch (const std::runtime_error& e) {
     EXPECT_STREQ(e.what(), "item 40 failed");
   }
+}
+
+// GEMM's per-thread split of C (core/kernels/gemm.cpp) runs its blocks in parallel_team.
+TEST(ParallelException, ParallelTeamRethrowsAWorkersException) {
+  TwoThreads two;
+  std::atomic<int> parts{0};
+  std::atomic<int64_t> team{0};
+  EXPECT_THROW(auxft::parallel_team(2,
+                                    [&](int64_t t, int64_t nt) {
+                                      ++parts;
+                                      team = nt;
+                                      if (t == nt - 1) throw std::bad_alloc();  // the last thread's block
+                                    }),
+               std::bad_alloc);
+  EXPECT_EQ(parts.load(), team.load());  // every thread ran its part
+  EXPECT_EQ(team.load(), 2);
 }
 
 TEST(ParallelException, NoExceptionLeavesResultsAlone) {

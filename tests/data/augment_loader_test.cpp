@@ -19,7 +19,7 @@ using testing::fresh_dir;
 using testing::numbered;
 using testing::write_text;
 
-const ScanOptions kQuiet{LabelOptions{}, false, true, "t"};
+const ScanOptions kQuiet{LabelOptions{}, false, true, "t", {}};
 
 // Image i: a solid colour (BGR) that encodes i, with one full-image box of class i.
 cv::Vec3b colour_of(int i) { return {static_cast<uint8_t>(40 * i + 20), static_cast<uint8_t>(200 - 30 * i), 128}; }

@@ -5,11 +5,13 @@
 
 #include "data/files.h"
 #include "tests/support/data_test_util.h"
+#include "tests/support/error_message.h"
 
 namespace auxft::data {
 namespace {
 
 using testing::fresh_dir;
+using testing::write_newline_free_file;
 using testing::write_text;
 
 TEST(Labels, ParsesBoxesSkipsBlankLinesAndDropsDuplicates) {
@@ -115,12 +117,7 @@ TEST(Labels, LabelPathSubstitutesTheLastImagesFolder) {
 // Issue 15 item 1: bounds on a label file, each naming file:line and the limit.
 std::string label_error(const fs::path& path, const LabelOptions& opt) {
   LabelStats st;
-  try {
-    read_label_file(path.string(), opt, st);
-  } catch (const DataError& e) {
-    return e.what();
-  }
-  return "";
+  return auxft::testing::error_message<DataError>([&] { read_label_file(path.string(), opt, st); });
 }
 
 TEST(LabelBounds, LineOverTheLimitIsRefusedEvenWhenLenient) {
@@ -140,7 +137,7 @@ TEST(LabelBounds, LineOverTheLimitIsRefusedEvenWhenLenient) {
 
 TEST(LabelBounds, NewlineFreeHugeFileStopsAtTheLimit) {
   const auto dir = fresh_dir();
-  write_text(dir / "huge.txt", std::string(8 << 20, '0'));  // 8 MiB, default limit 1 MiB
+  write_newline_free_file(dir / "huge.txt", 8, '0');  // 8 MiB, default limit 1 MiB
   const std::string msg = label_error(dir / "huge.txt", {});
   EXPECT_NE(msg.find("huge.txt:1: line longer than 1048576 bytes"), std::string::npos) << msg;
 }

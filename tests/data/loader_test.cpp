@@ -17,7 +17,7 @@ using testing::numbered;
 using testing::truncate_file;
 using testing::write_text;
 
-const ScanOptions kQuiet{LabelOptions{}, false, true, "t"};
+const ScanOptions kQuiet{LabelOptions{}, false, true, "t", {}};
 
 // A PNG with a white rectangle [x0,x1) x [y0,y1) on a dark background, and
 // its label.

@@ -50,6 +50,14 @@ TEST(RawMessages, NamesJsonWithABadClassIdSaysSo) {
   EXPECT_EQ(nn::parse_names_json(R"({"1": "b", "0": "a"})"), (std::vector<std::string>{"a", "b"}));
 }
 
+// Found by fuzz_checkpoint_meta: a bad key escaped as std::invalid_argument /
+// std::out_of_range (logic errors), where every other bad-data case is a runtime_error.
+TEST(RawMessages, NamesJsonBadClassIdIsARuntimeError) {
+  EXPECT_THROW(nn::parse_names_json(R"({"dog": "a"})"), std::runtime_error);
+  EXPECT_THROW(nn::parse_names_json(R"({"99999999999": "a"})"), std::runtime_error);
+  EXPECT_THROW(nn::parse_names_json(R"({"-1": "a"})"), std::runtime_error);
+}
+
 TEST(RawMessages, DinoLayerIndexOutOfRangeNamesTheTensor) {
   const nn::NamedTensors entries{{"encoder.layer.99999999999.layer_scale1.lambda1", Tensor::zeros({4})}};
   EXPECT_EQ(auxft::testing::error_message([&] { nn::dinov2_to_hub_names(entries, nullptr); }),

@@ -38,7 +38,7 @@ TEST(ThreadBounds, DataLoaderRejectsTooManyWorkersWithoutStartingThem) {
   testing::write_image(root / "images" / "a.png", 16, 16);
   testing::write_text(root / "labels" / "a.txt", "");
   auto ds = std::make_shared<const YoloDataset>(
-      YoloDataset::scan({root / "images"}, {"a"}, ScanOptions{LabelOptions{}, false, true, "t"}));
+      YoloDataset::scan({root / "images"}, {"a"}, ScanOptions{LabelOptions{}, false, true, "t", {}}));
   LoaderOptions o;
   o.imgsz = 16, o.batch_size = 1;
   o.workers = 100000;

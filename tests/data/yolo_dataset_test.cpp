@@ -15,7 +15,7 @@ using testing::truncate_file;
 using testing::write_image;
 using testing::write_text;
 
-const ScanOptions kQuiet{LabelOptions{}, false, true, "t"};
+const ScanOptions kQuiet{LabelOptions{}, false, true, "t", {}};
 
 TEST(DataYaml, DictOrListNamesRelativePathsAndListFiles) {
   const auto root = fresh_dir();

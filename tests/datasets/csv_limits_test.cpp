@@ -10,25 +10,24 @@
 #include "data/files.h"
 #include "datasets/csv.h"
 #include "tests/support/data_test_util.h"
+#include "tests/support/error_message.h"
 
 namespace auxft::datasets {
 namespace {
 
 using data::DataError;
 using data::testing::fresh_dir;
+using data::testing::write_newline_free_file;
 using data::testing::write_text;
 
 // The message of the DataError thrown while reading every record of `path`.
 std::string read_all_error(const std::string& path, const CsvLimits& limits) {
-  CsvReader csv(path, limits);
-  std::vector<std::string> row;
-  try {
+  return auxft::testing::error_message<DataError>([&] {
+    CsvReader csv(path, limits);
+    std::vector<std::string> row;
     while (csv.next(row)) {
     }
-  } catch (const DataError& e) {
-    return e.what();
-  }
-  return "";
+  });
 }
 
 TEST(CsvLimits, LineOverTheLimitNamesFileLineAndLimit) {
@@ -62,11 +61,7 @@ TEST(CsvLimits, HugeLineWithoutNewlineIsRefusedQuicklyWithTheDefaultLimit) {
   // 64 MiB, no newline: with the default 1 MiB bound the reader stops at the
   // first MiB instead of growing a 64 MiB string.
   const auto dir = fresh_dir();
-  {
-    std::ofstream out(dir / "big.csv", std::ios::binary);
-    const std::string chunk(1 << 20, 'a');
-    for (int i = 0; i < 64; ++i) out << chunk;
-  }
+  write_newline_free_file(dir / "big.csv", 64, 'a');
   const auto t0 = std::chrono::steady_clock::now();
   const std::string msg = read_all_error((dir / "big.csv").string(), {});
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -74,7 +74,7 @@ TEST(OpenImagesYaml, OddFolderAndClassNamesReadBackExactly) {
     EXPECT_EQ(raw.size(), 3u);  // path, val, names: nothing from the comment leaked out
     // Words a YAML 1.1 reader (PyYAML) would turn into a bool, number or null are quoted.
     for (size_t i : {4, 5, 6, 7, 8, 9, 10}) EXPECT_EQ(raw["names"][i].Tag(), "!") << names[i];
-    const auto ds = YoloDataset::from_yaml(y, "val", {LabelOptions{}, false, true, "val"});
+    const auto ds = YoloDataset::from_yaml(y, "val", {LabelOptions{}, false, true, "val", {}});
     ASSERT_EQ(ds.size(), 1u);
     EXPECT_EQ(ds[0].boxes.size(), names.size());
     EXPECT_EQ(r.splits[0].boxes, static_cast<int64_t>(names.size()));

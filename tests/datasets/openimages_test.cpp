@@ -60,7 +60,7 @@ TEST(OpenImages, RemapsFiltersAndWritesYoloLabels) {
   EXPECT_EQ(y.names[3], "mug");
   ASSERT_TRUE(y.has_split("val"));
   EXPECT_FALSE(y.has_split("train"));
-  const auto ds = YoloDataset::from_yaml(y, "val", {LabelOptions{}, false, true, "val"});
+  const auto ds = YoloDataset::from_yaml(y, "val", {LabelOptions{}, false, true, "val", {}});
   EXPECT_EQ(ds.size(), 2u);
   EXPECT_EQ(ds.class_counts()[3], 2);
   EXPECT_EQ(ds.stats().duplicates, 0);

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
@@ -125,6 +126,31 @@ TEST(PredictSource, CropsAsUltralyticsSaveOneBox) {
   // Issue 15: a hostile class name cannot leave crops/ or hide its folder.
   EXPECT_EQ(save_crop(d, "..", "a", img, {10, 10, 30, 20, 0.9f, 0}), d / "crops" / "_.." / "a.jpg");
   EXPECT_EQ(save_crop(d, "x\x1b[2J", "a", img, {10, 10, 30, 20, 0.9f, 0}), d / "crops" / "x_[2J" / "a.jpg");
+}
+
+// Issue 15: a video whose frames exceed the image pixel limit is skipped
+// before a frame is decoded, naming its size and the limit.
+TEST(PredictSource, VideoOverThePixelLimitIsSkippedBeforeDecoding) {
+  const fs::path d = fresh("video_limit");
+  if (!video(d / "v.mp4")) GTEST_SKIP() << "this OpenCV cannot write mp4v video";
+  auto run = [&] {
+    std::vector<std::string> skipped;
+    int frames = 0;
+    for_each_frame(
+        {d / "v.mp4"}, [&](const SourceFrame&, size_t) { ++frames; },
+        [&](const fs::path& p, const std::string& why) { skipped.push_back(p.filename().string() + ": " + why); });
+    return std::make_pair(frames, skipped);
+  };
+  ::setenv("AUXFT_MAX_IMAGE_PIXELS", "3071", 1);  // one pixel under 64x48
+  const auto [frames, skipped] = run();
+  ::setenv("AUXFT_MAX_IMAGE_PIXELS", "3072", 1);
+  const auto [frames_at_limit, skipped_at_limit] = run();
+  ::unsetenv("AUXFT_MAX_IMAGE_PIXELS");
+  EXPECT_EQ(frames, 0);
+  EXPECT_EQ(skipped, (std::vector<std::string>{"v.mp4: the video header claims 64x48 (3072 pixels), which exceeds the "
+                                               "limit of 3071 pixels (AUXFT_MAX_IMAGE_PIXELS)"}));
+  EXPECT_EQ(frames_at_limit, 5);
+  EXPECT_TRUE(skipped_at_limit.empty());
 }
 
 }  // namespace

@@ -154,7 +154,7 @@ TEST(Gradcheck, unary_permuted_input) {
         if (std::abs(e - k) < 0.01) e = e >= k ? k + 0.01 : k - 0.01;
     }
     Tensor x = Tensor::from_vector(v, {2, 3, 4}, DType::f64);
-    w.check(gradcheck1(name, [&op](const std::vector<Tensor>& in) { return op({permute(in[0], {2, 0, 1})}); },
+    w.check(gradcheck1(name, [&op = op](const std::vector<Tensor>& in) { return op({permute(in[0], {2, 0, 1})}); },
                        {x}, seed));
   }
 }

@@ -16,21 +16,8 @@ namespace {
 using namespace testing;
 using nlohmann::json;
 
-void expect_has(const std::string& text, const std::string& part) {
-  EXPECT_NE(text.find(part), std::string::npos) << "'" << part << "' not in: " << text;
-}
-
 std::string open_error(const fs::path& cache) {
-  try {
-    OracleCache::open(cache.string());
-  } catch (const CacheError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a CacheError: " << e.what();
-    return e.what();
-  }
-  ADD_FAILURE() << "opened";
-  return "";
+  return cache_error_of([&] { OracleCache::open(cache.string()); });
 }
 
 struct BadManifest {
@@ -44,7 +31,7 @@ TEST(OracleCacheBounds, ManifestNumbersOutOfRangeAreRefusedByKey) {
   Fixture f(dir);  // 11 images, shards of 3, 384 channels on a 4x4 grid
   const fs::path c = dir / "c";
   write_oracle_cache(c.string(), f.cfg, f.images, f.oracle, f.opt);
-  const json good = json::parse(read_text(c / "manifest.json"));
+  const json good = read_manifest(c);
   const std::vector<BadManifest> cases = {
       {"channels", [](json& m) { m["config"]["oracle"]["channels"] = 5000; },
        {"config.oracle.channels: 5000 is out of range (must be 1..4096)"}},
@@ -78,12 +65,12 @@ TEST(OracleCacheBounds, ManifestNumbersOutOfRangeAreRefusedByKey) {
     SCOPED_TRACE(bad.what);
     json m = good;
     bad.edit(m);
-    write_text(c / "manifest.json", m.dump(1));
+    write_manifest(c, m);
     const std::string why = open_error(c);
     expect_has(why, manifest);
     for (const std::string& part : bad.parts) expect_has(why, part);
   }
-  write_text(c / "manifest.json", good.dump(1));
+  write_manifest(c, good);
   EXPECT_NO_THROW(OracleCache::open(c.string()));
 }
 

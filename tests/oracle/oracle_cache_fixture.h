@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <map>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -69,6 +70,32 @@ inline void expect_identical_dirs(const fs::path& a, const fs::path& b) {
   for (const auto& [k, v] : db) nb.push_back(k);
   ASSERT_EQ(na, nb);
   for (const auto& [k, v] : da) EXPECT_TRUE(v == db.at(k)) << k << " differs";
+}
+
+inline void expect_has(const std::string& text, const std::string& part) {
+  EXPECT_NE(text.find(part), std::string::npos) << "'" << part << "' not in: " << text;
+}
+
+// The CacheError message of fn(), or "" (with a test failure) when it does not throw one.
+template <typename Fn>
+std::string cache_error_of(Fn&& fn) {
+  try {
+    fn();
+  } catch (const CacheError& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    ADD_FAILURE() << "not a CacheError: " << e.what();
+    return e.what();
+  }
+  ADD_FAILURE() << "no error";
+  return "";
+}
+
+inline nlohmann::json read_manifest(const fs::path& cache) {
+  return nlohmann::json::parse(read_text(cache / "manifest.json"));
+}
+inline void write_manifest(const fs::path& cache, const nlohmann::json& m) {
+  write_text(cache / "manifest.json", m.dump(1));
 }
 
 struct Fixture {

@@ -33,10 +33,6 @@ using data::YoloDataset;
 constexpr uint64_t kDataOffset = 4096;              // 64 + 24 * 3 rounded up to 4096
 constexpr uint64_t kEntryBytes = 2 * 384 * 4 * 4;  // one float16 [384, 4, 4] entry
 
-void expect_has(const std::string& text, const std::string& part) {
-  EXPECT_NE(text.find(part), std::string::npos) << "'" << part << "' not in: " << text;
-}
-
 // Overwrites `n` bytes in the middle of entry `slot` of a shard file.
 void scribble_mid_entry(const fs::path& shard, uint64_t slot, size_t n = 16) {
   std::string s = read_text(shard);
@@ -45,26 +41,6 @@ void scribble_mid_entry(const fs::path& shard, uint64_t slot, size_t n = 16) {
   for (size_t i = 0; i < n; ++i) s[at + i] = static_cast<char>(0x7B);  // float16 0x7B7B = 61280
   write_text(shard, s);
 }
-
-// The CacheError message of fn(), or "" (with a test failure) when it does not throw one.
-template <typename Fn>
-std::string cache_error_of(Fn&& fn) {
-  try {
-    fn();
-  } catch (const CacheError& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    ADD_FAILURE() << "not a CacheError: " << e.what();
-    return e.what();
-  }
-  ADD_FAILURE() << "no error";
-  return "";
-}
-
-nlohmann::json read_manifest(const fs::path& cache) {
-  return nlohmann::json::parse(read_text(cache / "manifest.json"));
-}
-void write_manifest(const fs::path& cache, const nlohmann::json& m) { write_text(cache / "manifest.json", m.dump(1)); }
 
 TEST(OracleCacheSafety, CorruptBytesMidShardFailTheReadNamingTheEntry) {
   const fs::path dir = fresh_dir();

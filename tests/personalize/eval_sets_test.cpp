@@ -24,7 +24,7 @@ using data::testing::numbered;
 using data::testing::write_image;
 using data::testing::write_text;
 
-const ScanOptions kQuiet{LabelOptions{}, false, true, "t"};
+const ScanOptions kQuiet{LabelOptions{}, false, true, "t", {}};
 
 // Values printed by CPython 3.11.7 (the reference pins 3.11.5; the random
 // module is unchanged between them).

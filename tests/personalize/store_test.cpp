@@ -217,8 +217,9 @@ TEST(Store, FineIdsOutOfRangeAreRefused) {
 
   PrototypeStore built;  // made in memory, not loaded: enroll checks too
   built.dim = 2;
-  built.instances.push_back({"a", INT_MAX, 1, "", 1, {1, 2}});
-  EXPECT_THROW(built.enroll("b", 1, "", {1, 2}), StoreError);
+  built.instances.push_back({.name = "a", .fine = INT_MAX, .coarse = 1, .coarse_name = "", .count = 1, .enrolled = "",
+                             .updated = "", .mean = {1, 2}});
+  expect_store_error([&] { built.enroll("b", 1, "", {1, 2}); }, {"enroll 'b'", "no fine id left", "2147483648"});
   EXPECT_EQ(built.instances.size(), 1u);
 }
 
@@ -320,6 +321,36 @@ TEST(Store, UpdateStoreCreatesTheStoreAndWritesNothingWhenTheUpdateThrows) {
   expect_store_error([&] { update_store(p, [](PrototypeStore& st) { st.enroll("y", 4, "cup", {1, 2}); }); },
                      {p + ": enroll 'y': vector of length 2"});
   EXPECT_EQ(read_all(p), before);
+}
+
+// Issue 15: an instance's coarse_name is printed and drawn like its name:
+// the same bounds (at most 256 bytes, no control byte) on load and on enroll;
+// empty is allowed (a model without class names).
+TEST(Store, CoarseNameHasTheBoundsOfNames) {
+  const std::string p = temp_path("coarse.json");
+  auto with_coarse = [](const std::string& coarse_json) {
+    return store_with("2", R"({"name": "mug", "fine": 0, "coarse": 1, "coarse_name": )" + coarse_json +
+                               R"(, "count": 1, "mean": [1, 2]})");
+  };
+  write(p, with_coarse(R"("cup\u001b[31m")"));
+  expect_store_error(
+      [&] { PrototypeStore::load(p); },
+      {p + ": ", "instance 'mug' (instances[0]): coarse name 'cup\\x1b[31m' holds the control character 0x1b"});
+  write(p, with_coarse(R"("two\nlines")"));
+  expect_store_error([&] { PrototypeStore::load(p); }, {"coarse name 'two\\x0alines' holds the control character 0x0a"});
+  write(p, with_coarse("\"" + std::string(257, 'c') + "\""));
+  expect_store_error([&] { PrototypeStore::load(p); },
+                     {"instance 'mug' (instances[0]): coarse name of 257 bytes, at most 256 are allowed"});
+  write(p, with_coarse("\"" + std::string(256, 'c') + "\""));
+  EXPECT_EQ(PrototypeStore::load(p).instances.at(0).coarse_name.size(), 256u);
+  write(p, with_coarse(R"("")"));
+  EXPECT_EQ(PrototypeStore::load(p).instances.at(0).coarse_name, "");
+  PrototypeStore s;
+  expect_store_error([&] { s.enroll("mug", 1, "cup\x1b[2J", {1, 2}); },
+                     {"enroll 'mug': coarse name 'cup\\x1b[2J' holds the control character 0x1b"});
+  EXPECT_TRUE(s.instances.empty());
+  s.enroll("mug", 1, "cup", {1, 2});
+  EXPECT_EQ(s.instances.at(0).coarse_name, "cup");
 }
 
 }  // namespace

@@ -13,6 +13,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -188,7 +189,20 @@ def server_instances(server):
     return [(i["name"], i["count"]) for i in json.loads(body)["instances"]]
 
 
+def start_driver(chromedriver, chromium, tmp, log_path):
+    """chromedriver and Chromium with TMPDIR inside the test's temp folder: Chromium's
+    org.chromium.Chromium.* scratch folders, left in /tmp when it does not quit cleanly,
+    go there and are removed with it."""
+    browser_tmp = os.path.join(tmp, "browser-tmp")
+    os.makedirs(browser_tmp)
+    os.environ["TMPDIR"] = browser_tmp  # inherited by chromedriver and the Chromium it starts
+    return Driver(chromedriver, chromium, os.path.join(tmp, "chromium-profile"), log_path)
+
+
 def main():
+    # ctest's timeout and a user's kill send SIGTERM: unwind, so that the finally below stops
+    # the browser and the server and the temp folder goes.
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--auxft", required=True, help="the auxft binary")
     ap.add_argument("--model-writer", required=True, help="serve_browser_model (tests/serve/browser_model.cpp)")
@@ -214,8 +228,8 @@ def main():
             check_page_bytes(server, a.page_dir)
             if not a.no_browser:
                 start = time.monotonic()
-                driver = Driver(chromedriver, chromium, os.path.join(tmp, "chromium-profile"),
-                                os.path.join(a.out, "serve_browser_chromedriver.log"))
+                driver = start_driver(chromedriver, chromium, tmp,
+                                      os.path.join(a.out, "serve_browser_chromedriver.log"))
                 run_browser(driver, server, photo, os.path.join(a.out, "serve_browser.png"))
                 print(f"browser part: {time.monotonic() - start:.1f} s")
         finally:

@@ -49,6 +49,15 @@ inline void write_image(const fs::path& p, int w, int h, cv::Scalar bg = {40, 90
 // prefix + i, built with append (GCC 12 warns falsely on "x" + std::string).
 inline std::string numbered(const char* prefix, int i) { return std::string(prefix).append(std::to_string(i)); }
 
+// `mib` MiB of `byte` and no newline, written 1 MiB at a time: one line
+// longer than any reader's line bound.
+inline void write_newline_free_file(const fs::path& p, int mib, char byte) {
+  fs::create_directories(p.parent_path());
+  std::ofstream out(p, std::ios::binary);
+  const std::string chunk(1 << 20, byte);
+  for (int i = 0; i < mib; ++i) out << chunk;
+}
+
 // Cuts a file to `keep` bytes (a truncated download).
 inline void truncate_file(const fs::path& p, size_t keep) {
   std::string s = read_text(p);

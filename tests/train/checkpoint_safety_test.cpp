@@ -17,6 +17,7 @@
 #include <sstream>
 
 #include "nn/safetensors.h"
+#include "tests/support/checkpoint_compare.h"
 #include "tests/train/train_fixture.h"
 #include "train/checkpoint.h"
 #include "train/trainer.h"
@@ -25,6 +26,7 @@ namespace auxft::train {
 namespace {
 
 namespace fs = std::filesystem;
+using auxft::testing::expect_same_tensors;
 
 // 2 images at 224 px (the smallest size the oracle's patch 14 and the stride
 // 32 allow), batch 1: two steps per epoch, validated every epoch.
@@ -75,15 +77,6 @@ void expect_finite_file(const fs::path& p) {
   const nn::SafetensorsFile f = nn::read_safetensors(p.string(), DType::f64);
   ASSERT_FALSE(f.tensors.empty()) << p;
   EXPECT_EQ(first_non_finite(f.tensors), "") << p;
-}
-
-void expect_same_tensors(const fs::path& a, const fs::path& b) {
-  nn::SafetensorsFile fa = nn::read_safetensors(a.string(), DType::f64), fb = nn::read_safetensors(b.string(), DType::f64);
-  ASSERT_EQ(fa.tensors.size(), fb.tensors.size()) << a << " vs " << b;
-  for (size_t i = 0; i < fa.tensors.size(); ++i) {
-    ASSERT_EQ(fa.tensors[i].first, fb.tensors[i].first);
-    ASSERT_EQ(fa.tensors[i].second.to_vector(), fb.tensors[i].second.to_vector()) << fa.tensors[i].first << " in " << b;
-  }
 }
 
 // "<name>.tmp.<pid>" (or any other ".tmp." name) in the run dir and weights/.

@@ -3,9 +3,15 @@
 // choices train() refuses for API callers as the CLI does.
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <cstdint>
+#include <filesystem>
+#include <fstream>
 #include <set>
 #include <stdexcept>
+#include <variant>
 
+#include "tests/support/temp_dirs.h"
 #include "train/train_options.h"
 
 namespace auxft::train {
@@ -62,6 +68,64 @@ TEST(TrainOptionsTable, ChoicesAreCheckedOnce) {
   o = TrainOptions{};
   o.val_iou = 1.5;
   EXPECT_EQ(invalid_argument_of(o), "train: --val-iou must be in [0, 1], got 1.5");
+}
+
+// Issue 15: every number option has an upper bound, so no value read from
+// args.yaml (--resume) or given to train() sizes a loop or an allocation
+// unchecked; a new numeric row without one fails here.
+TEST(TrainOptionsTable, EveryNumberOptionHasAnUpperBound) {
+  for (const TrainOptionInfo& info : train_option_table()) {
+    if (std::holds_alternative<std::string TrainOptions::*>(info.field) ||
+        std::holds_alternative<bool TrainOptions::*>(info.field))
+      continue;
+    const OptionCheck& c = info.check;
+    const bool integer_floor = c.kind == OptionCheck::kPositive || c.kind == OptionCheck::kAtLeast;
+    const bool bounded = c.kind == OptionCheck::kThreadCount || c.kind == OptionCheck::kUnsigned ||
+                         (c.kind == OptionCheck::kRange && std::isfinite(c.max)) ||
+                         (c.kind == OptionCheck::kFinite && (std::isfinite(c.max) || std::isfinite(c.limit))) ||
+                         (integer_floor && std::isfinite(c.limit));
+    EXPECT_TRUE(bounded) << "--" << info.cli << " has no upper bound";
+  }
+}
+
+TEST(TrainOptionsTable, UpperLimitsAreCheckedForApiCallersToo) {
+  auto with = [](auto set) {
+    TrainOptions o;
+    set(o);
+    return invalid_argument_of(o);
+  };
+  EXPECT_EQ(with([](TrainOptions& o) { o.batch = 4097; }), "train: --batch 4097: must be <= 4096");
+  EXPECT_EQ(with([](TrainOptions& o) { o.batch = 4096; }), "");
+  EXPECT_EQ(with([](TrainOptions& o) { o.epochs = 1000000000000; }),
+            "train: --epochs 1000000000000: must be <= 100000");
+  EXPECT_EQ(with([](TrainOptions& o) { o.val_period = 100001; }), "train: --val-period 100001: must be <= 100000");
+  EXPECT_EQ(with([](TrainOptions& o) { o.patience = 100001; }), "train: --patience 100001: must be <= 100000");
+  EXPECT_EQ(with([](TrainOptions& o) { o.save_period = 100001; }), "train: --save-period 100001: must be <= 100000");
+  EXPECT_EQ(with([](TrainOptions& o) { o.warmup_iters = 1000000001; }),
+            "train: --warmup-iters 1000000001: must be <= 1000000000");
+  EXPECT_EQ(with([](TrainOptions& o) { o.max_batches = INT64_MAX; }),
+            "train: --max-batches 9223372036854775807: must be <= 1000000000");
+  EXPECT_EQ(with([](TrainOptions& o) { o.lr = 10.5; }), "train: --lr must be <= 10, got 10.5");
+  EXPECT_EQ(with([](TrainOptions& o) { o.lr = 10; }), "");
+  EXPECT_EQ(with([](TrainOptions& o) { o.weight_decay = 2; }), "train: --weight-decay must be <= 1, got 2");
+  EXPECT_EQ(with([](TrainOptions& o) { o.grad_clip = 1e12; }), "train: --grad-clip must be <= 100000, got 1e+12");
+  EXPECT_EQ(with([](TrainOptions& o) { o.ddp_bucket_mb = 5000; }), "train: --ddp-bucket-mb must be <= 4096, got 5000");
+  // Read back from a hand-edited args.yaml on --resume: the same check (train() runs it after resume_options).
+  const std::filesystem::path run = auxft::testing::process_temp_dir("train_options_limits") / "run";
+  std::filesystem::create_directories(run);
+  std::string yaml = args_yaml_text(TrainOptions{});
+  yaml.replace(yaml.find("batch: 16\n"), 10, "batch: 100000\n");
+  std::ofstream(run / "args.yaml") << yaml;
+  TrainOptions given;
+  given.resume = true;
+  given.out = run.string();
+  given.explicit_options = std::set<std::string>{};
+  const TrainOptions resumed = resume_options(given);
+  EXPECT_EQ(resumed.batch, 100000);
+  EXPECT_EQ(invalid_argument_of(resumed), "train: --batch 100000: must be <= 4096");
+  // Below the minimum and NaN keep their messages.
+  EXPECT_EQ(with([](TrainOptions& o) { o.lr = NAN; }), "train: --lr must be a finite number > 0, got nan");
+  EXPECT_EQ(with([](TrainOptions& o) { o.batch = -1; }), "train: --batch -1: must be >= 1");
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 #include <filesystem>
 
 #include "nn/safetensors.h"
+#include "tests/support/checkpoint_compare.h"
 #include "tests/train/train_fixture.h"
 #include "train/trainer.h"
 
@@ -52,15 +53,7 @@ TEST(Trainer, overfits_eight_images_and_distills) {
   EXPECT_TRUE(fs::exists(r.best));
 }
 
-// Every tensor of two safetensors files, bitwise.
-void expect_same_tensors(const std::string& a, const std::string& b) {
-  nn::SafetensorsFile fa = nn::read_safetensors(a, DType::f64), fb = nn::read_safetensors(b, DType::f64);
-  ASSERT_EQ(fa.tensors.size(), fb.tensors.size());
-  for (size_t i = 0; i < fa.tensors.size(); ++i) {
-    ASSERT_EQ(fa.tensors[i].first, fb.tensors[i].first);
-    EXPECT_EQ(fa.tensors[i].second.to_vector(), fb.tensors[i].second.to_vector()) << fa.tensors[i].first;
-  }
-}
+using auxft::testing::expect_same_tensors;
 
 TEST(Trainer, resume_continues_bit_for_bit) {
   const Fixture& f = fixture(4);

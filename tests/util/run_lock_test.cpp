@@ -102,6 +102,6 @@ TEST(RunLock, AnotherProcessBlocksUntilKilledAndItsStaleFileDoesNot) {
 TEST(RunLock, MissingFolderNamesTheLockFile) {
   const fs::path dir = auxft::testing::fresh_process_temp_dir("run_lock_missing") / "nope";
   const std::string msg = lock_error(dir);
-  EXPECT_NE(msg.find("cannot open lock file " + (dir / ".auxft.lock").string()), std::string::npos) << msg;
-  EXPECT_NE(msg.find("No such file"), std::string::npos) << msg;
+  // Worded as every failed write (util/write_error.h): the reason, then the lock file.
+  EXPECT_EQ(msg, "no such file or directory writing " + (dir / ".auxft.lock").string()) << msg;
 }
