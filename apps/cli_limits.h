@@ -16,7 +16,7 @@
 
 namespace auxft::apps {
 
-// The bounds the commands share (docs/reliability.md, "Input bounds").
+// The bounds the commands share (docs/reliability.md, "Limits", "Command-line numbers").
 inline constexpr int64_t kMinImageSize = 32, kMaxImageSize = 4096;  // train's --imgsz range too
 inline constexpr int64_t kMaxBatch = 1024;
 inline constexpr int64_t kMaxDetections = 100000;

@@ -204,7 +204,10 @@ std::string resolved_translator(const CheckpointMeta& c, const SafetensorsFile& 
 void put_weights_keys(const CheckpointMeta& c, MetadataMap& m) {
   m[kAuxftModel] = c.arch();
   m[kAuxftNc] = std::to_string(c.nc);
-  if (!c.names.empty()) m[kAuxftNames] = nlohmann::json(c.names).dump();
+  // replace: names from the newline-separated "names" key may hold bytes that are not UTF-8,
+  // on which dump() throws (fuzz_checkpoint_meta); "names" keeps them exact and is read first.
+  if (!c.names.empty())
+    m[kAuxftNames] = nlohmann::json(c.names).dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
   if (!c.source.empty()) m[kAuxftSource] = c.source;
 }
 

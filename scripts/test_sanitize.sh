@@ -59,6 +59,10 @@ supp=$root/tests/sanitizer_suppressions
 # allocator_may_return_null: a huge allocation throws std::bad_alloc as in the release build
 # (the tests of issue 15 item 1 check that it is turned into an error naming the input).
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=1:allocator_may_return_null=1:log_path=$logs/asan:log_exe_name=1"
+# OpenCV's gphoto2 backend (camera autodetect through libgphoto2 + libusb, tried by every
+# cv::VideoCapture open) leaks ~22 KB in third-party code, in frames LeakSanitizer cannot
+# name (an unloaded module): that backend is switched off here, none of our tests uses a camera.
+export OPENCV_VIDEOIO_PRIORITY_GPHOTO2=0
 export LSAN_OPTIONS="suppressions=$supp/lsan.supp:print_suppressions=0"
 export UBSAN_OPTIONS="suppressions=$supp/ubsan.supp:print_stacktrace=1:halt_on_error=1:log_path=$logs/ubsan:log_exe_name=1"
 

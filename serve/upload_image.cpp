@@ -1,6 +1,9 @@
 // Pre-decode size checks and decoding of uploads (see upload_image.h).
 #include "serve/upload_image.h"
 
+#include <algorithm>
+#include <cstdint>
+
 #include <opencv2/imgcodecs.hpp>
 
 #include "data/image_header.h"
@@ -30,8 +33,13 @@ cv::Mat decode_upload(std::string_view bytes, int64_t max_pixels) {
   if (!h.error.empty()) throw ApiError(400, "image: " + h.error + " (header cut short or corrupt)");
   const std::string dims = std::to_string(h.width) + "x" + std::to_string(h.height);
   if (h.width <= 0 || h.height <= 0) throw ApiError(400, "image: the " + h.format + " header says " + dims);
-  if (h.width * h.height > max_pixels)
-    throw ApiError(413, "image: " + dims + " = " + std::to_string(h.width * h.height) + " pixels is over the limit of " +
+  // Unsigned: a header's sides are below 2^32, so the product fits (in int64 it overflowed; fuzz_serve_request).
+  constexpr int64_t kSideLimit = int64_t{1} << 32;
+  const uint64_t pixels = h.width < kSideLimit && h.height < kSideLimit
+                              ? static_cast<uint64_t>(h.width) * static_cast<uint64_t>(h.height)
+                              : UINT64_MAX;
+  if (pixels > static_cast<uint64_t>(std::max<int64_t>(max_pixels, 0)))
+    throw ApiError(413, "image: " + dims + " = " + std::to_string(pixels) + " pixels is over the limit of " +
                             std::to_string(max_pixels) + " (--max-pixels)");
   cv::Mat img;
   try {

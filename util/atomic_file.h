@@ -30,7 +30,7 @@ std::filesystem::path temp_path_for(const std::filesystem::path& path);
 // checkpoints, the prototype store, results.csv, args.yaml, exports.
 // `rename_only` skips both, for outputs a rerun regenerates in bulk (dataset
 // builders' files via write_file_if_changed, detect's labels and images,
-// placed images). docs/reliability.md "Crash safety and locks".
+// placed images). docs/reliability.md "Atomic writes and durability".
 enum class Sync { durable, rename_only };
 
 // Renames `tmp` over `path`; on failure removes `tmp` and throws
