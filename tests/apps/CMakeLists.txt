@@ -35,18 +35,27 @@ if(TARGET auxft)
   auxft_label_discovered_tests(ddp_tests "apps;mpi")
 endif()
 
+# A test binary of its own that runs the built auxft as a child (AUXFT_CLI_EXE),
+# labelled `apps` and `extra_label`; further arguments are its libraries.
+function(auxft_cli_child_tests target extra_label sources)
+  add_executable(${target} ${sources})
+  target_link_libraries(${target} PRIVATE ${ARGN} GTest::gtest_main)
+  find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc videoio)  # videoio: the detect video tests
+  target_link_libraries(${target} PRIVATE ${OpenCV_LIBS})
+  target_compile_definitions(${target} PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
+  target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR})
+  add_dependencies(${target} auxft)
+  gtest_discover_tests(${target} PROPERTIES LABELS apps ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
+  auxft_label_discovered_tests(${target} "apps;${extra_label}")
+endfunction()
+
 # issue 15 item 5: every writer on a full and on a read-only tmpfs (label: disk;
 # skipped without mount rights; about a minute).
 if(TARGET auxft)
-  add_executable(disk_tests ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/disk_full_train_test.cpp)
-  target_link_libraries(disk_tests PRIVATE auxft_data auxft_nn auxft_gradcheck GTest::gtest_main)  # gradcheck: tests/support/reference.cpp
-  find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc videoio)  # videoio: the detect video test
-  target_link_libraries(disk_tests PRIVATE ${OpenCV_LIBS})
-  target_compile_definitions(disk_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
-  target_include_directories(disk_tests PRIVATE ${PROJECT_SOURCE_DIR})
-  add_dependencies(disk_tests auxft)
-  gtest_discover_tests(disk_tests PROPERTIES LABELS apps ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
-  auxft_label_discovered_tests(disk_tests "apps;disk")
+  # gradcheck: tests/support/reference.cpp
+  auxft_cli_child_tests(disk_tests disk
+                        "${CMAKE_CURRENT_SOURCE_DIR}/disk_full_test.cpp;${CMAKE_CURRENT_SOURCE_DIR}/disk_full_train_test.cpp"
+                        auxft_data auxft_nn auxft_gradcheck)
 endif()
 
 # issue 15 item 4: auxft train, personalize enroll, export, cache-oracle and data
@@ -54,13 +63,5 @@ endif()
 # about 2 minutes of one core, ~70 s wall with ctest -j2 on 2 busy cores).
 if(TARGET auxft)
   file(GLOB KILL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kill_*_test.cpp)
-  add_executable(kill_tests ${KILL_TEST_SOURCES})
-  target_link_libraries(kill_tests PRIVATE auxft_export auxft_personalize auxft_nn GTest::gtest_main)
-  find_package(OpenCV REQUIRED COMPONENTS core imgcodecs imgproc)
-  target_link_libraries(kill_tests PRIVATE ${OpenCV_LIBS})
-  target_compile_definitions(kill_tests PRIVATE AUXFT_CLI_EXE="$<TARGET_FILE:auxft>")
-  target_include_directories(kill_tests PRIVATE ${PROJECT_SOURCE_DIR})
-  add_dependencies(kill_tests auxft)
-  gtest_discover_tests(kill_tests PROPERTIES LABELS apps ENVIRONMENT OMP_WAIT_POLICY=PASSIVE DISCOVERY_TIMEOUT 60)
-  auxft_label_discovered_tests(kill_tests "apps;kill")
+  auxft_cli_child_tests(kill_tests kill "${KILL_TEST_SOURCES}" auxft_export auxft_personalize auxft_nn)
 endif()
